@@ -1,0 +1,7 @@
+"""maniskill-tactile: DIGIT-style tactile sensing for ManiSkill3 and grasp-stability data.
+
+Importing the package registers the ``panda_digit`` robot and the ``TactileGraspStability-v1`` task with
+ManiSkill's own registries.
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,63 @@
+"""String constants for observation and dataset keys, with shapes and units.
+
+One place for every name that crosses a module boundary (env observations -> episode -> HDF5 shards ->
+DataModule -> model), so producers and consumers cannot drift apart.
+"""
+
+# --- env observations -------------------------------------------------------------------------------------------
+# obs["sensor_data"][TACTILE_LEFT | TACTILE_RIGHT] -> {RGB: [B,H,W,3] uint8, DEFORMATION: [B,H,W] float32 metres}
+TACTILE_LEFT = "tactile_left"
+TACTILE_RIGHT = "tactile_right"
+TACTILE_SENSORS = (TACTILE_LEFT, TACTILE_RIGHT)
+RGB = "rgb"
+DEFORMATION = "deformation"
+# obs["sensor_data"][SIDE_CAMERA] -> {"rgb": [B,H,W,3] uint8, "depth": [B,H,W] float32 metres}
+SIDE_CAMERA = "side_camera"
+# obs["sensor_data"][OVERHEAD_CAMERA] -> {"depth": [B,H,W] float32 metres} (grasp planning)
+OVERHEAD_CAMERA = "overhead_camera"
+DEPTH = "depth"
+# obs["extra"][PAD_FORCES] -> [B,2] float32 newtons, normal force object->pad, (left, right)
+PAD_FORCES = "pad_forces"
+
+# --- dataset (HDF5 shard datasets; one row per kept attempt) ---------------------------------------------------
+SIDE_RGB = "side_rgb"  # [N,H,W,3] uint8
+SIDE_DEPTH = "side_depth"  # [N,H,W] float32, metres from the camera
+TACTILE_LEFT_RGB = "tactile_left_rgb"  # [N,h,w,3] uint8
+TACTILE_RIGHT_RGB = "tactile_right_rgb"  # [N,h,w,3] uint8
+TACTILE_LEFT_DEFORMATION = "tactile_left_deformation"  # [N,h,w] float32 metres
+TACTILE_RIGHT_DEFORMATION = "tactile_right_deformation"  # [N,h,w] float32 metres
+PAD_FORCE = "pad_force"  # [N,2] float32 newtons (left, right)
+GRIPPER_WIDTH = "gripper_width"  # [N] float32 metres between the pads at capture
+GRASP = "grasp"  # [N,6] float32: x, y, z (m, world), yaw (rad), width (m), quality
+OBJECT_POSE = "object_pose"  # [N,7] float32: xyz + quaternion wxyz (world), at capture
+OBJECT_ID = "object_id"  # [N] utf-8 string, catalog id ("005_tomato_soup_can")
+MESH_SOURCE = "mesh_source"  # [N] utf-8 string: "maniskill" | "ycb_folder" | "proxy"
+SCALE = "scale"  # [N] float32
+SEED = "seed"  # [N] int64, the attempt's seed (reproduces it)
+LABEL = "label"  # [N] uint8, 1 = object rose >= 80 % of the lift
+IMAGE_KEYS = (
+    SIDE_RGB,
+    SIDE_DEPTH,
+    TACTILE_LEFT_RGB,
+    TACTILE_RIGHT_RGB,
+    TACTILE_LEFT_DEFORMATION,
+    TACTILE_RIGHT_DEFORMATION,
+)
+
+# --- dataset index (index.csv, one row per kept sample) -------------------------------------------------------
+INDEX_COLUMNS = ("sample_id", "object_id", "scale", "label", "shard", "row", "seed", "split")
+
+# --- learning modalities -> the dataset keys they read ----------------------------------------------------------
+VISION = "vision"
+DEPTH_MODALITY = "depth"
+TOUCH_LEFT = "touch_left"
+TOUCH_RIGHT = "touch_right"
+MODALITIES = (VISION, DEPTH_MODALITY, TOUCH_LEFT, TOUCH_RIGHT)
+
+# --- attempt outcomes (one reason per rejected attempt; None/"" = kept) ---------------------------------------
+REJECT_MISSED = "missed"  # neither pad touched the object
+REJECT_ONE_FINGER = "one_finger"  # only one pad reached the force threshold
+REJECT_NO_TACTILE = "no_tactile_signal"  # forces ok but < 100 px deformed by > 0.1 mm on a pad
+REJECT_DISTURBED = "disturbed"  # object moved/toppled before the close finished (approach hit it)
+REJECT_UNSTABLE = "unstable"  # physics blew up / NaN
+REJECT_REASONS = (REJECT_MISSED, REJECT_ONE_FINGER, REJECT_NO_TACTILE, REJECT_DISTURBED, REJECT_UNSTABLE)
