@@ -1,0 +1,72 @@
+"""The ablation report aggregates known numbers into known tables."""
+
+import json
+
+import pandas as pd
+import pytest
+
+from lightning_module import report
+
+
+def _run(root, modality, n, fold, acc, unknown_acc=None, per_object=None):
+    d = root / f"{modality}_n{n}_f{fold}"
+    d.mkdir(parents=True)
+    m = {
+        "modality": modality, "modalities": [modality], "n_samples": n, "fold": fold, "seed": 0,
+        "test": {"acc": acc, "balanced_acc": acc, "auroc": acc, "n": 100},
+        "per_object": per_object or {"a": {"acc": acc, "n": 50}},
+        "unknown": None if unknown_acc is None else {"acc": unknown_acc, "balanced_acc": unknown_acc, "auroc": 0.5,
+                                                     "n": 40, "per_object": {}},
+        "confusion": {"tp": 10, "fp": 2, "tn": 5, "fn": 3},
+    }
+    (d / "metrics.json").write_text(json.dumps(m))
+
+
+@pytest.fixture
+def ablation(tmp_path):
+    root = tmp_path / "multirun"
+    for fold, acc in enumerate([0.70, 0.80, 0.90]):  # mean 0.80, sample std 0.10
+        _run(root, "vision", 1000, fold, acc, unknown_acc=0.5 + 0.1 * fold)
+        _run(root, "vision", 100, fold, 0.6)  # smaller N must not enter Table I
+        _run(root, "touch_both", 1000, fold, 0.6, per_object={"a": {"acc": 0.5, "n": 5}, "b": {"acc": 0.7, "n": 5}})
+    return root
+
+
+def test_table1_mean_std_at_largest_n(ablation):
+    t1 = report.table1(report.load_runs([ablation]))
+    v = t1.set_index("modality").loc["vision"]
+    assert v["n_samples"] == 1000 and v["folds"] == 3
+    assert v["acc_mean"] == pytest.approx(0.80) and v["acc_std"] == pytest.approx(0.10)
+    assert v["paper_acc_mean"] == pytest.approx(0.815)
+    assert list(t1["modality"]) == ["vision", "touch_both"]  # sorted best first
+
+
+def test_table2_and_table3(ablation):
+    runs = report.load_runs([ablation])
+    t2 = report.table2(runs, report.table1(runs))
+    assert t2.loc["b", "T(B)"] == pytest.approx(0.7) and t2.loc["a", "V"] == pytest.approx(0.8)
+    t3 = report.table3(runs).set_index("modality")
+    assert list(t3.index) == ["vision"]
+    assert t3.loc["vision", "acc_mean"] == pytest.approx(0.6) and t3.loc["vision", "n"] == 120
+
+
+def test_write_report_outputs(ablation, tmp_path):
+    out = tmp_path / "report"
+    md = report.write_report([ablation], out)
+    text = md.read_text()
+    assert "80.0 ± 10.0" in text and "81.5 ± 0.8" in text  # ours beside the paper's
+    assert (out / "accuracy_vs_n.png").stat().st_size > 1000
+    curve = pd.read_csv(out / "accuracy_vs_n.csv")
+    assert len(curve) == 3 and set(curve["n_samples"]) == {100, 1000}
+    conf = pd.read_csv(out / "confusion.csv").set_index("modality")
+    assert conf.loc["vision", "tp"] == 30
+
+
+def test_bad_metrics_named(tmp_path):
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "metrics.json").write_text(json.dumps({"modality": "vision"}))
+    with pytest.raises(ValueError, match=r"metrics.json: missing field 'n_samples'"):
+        report.load_runs([tmp_path])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="no metrics.json"):
+        report.load_runs([tmp_path / "empty"])
