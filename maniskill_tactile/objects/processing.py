@@ -1,0 +1,282 @@
+"""Mesh processing with trimesh and coacd: load + validate, repair, object frame, mass/inertia, convex decomposition.
+
+Object frame (every source): origin at the centre of the axis-aligned bounding box, z up as the object rests (the
+scan's own z, which is up for the google_16k scans and ManiSkill's models), x along the longer side of the
+footprint's minimum-area rectangle. So the same object gets the same frame from a scan or from a stand-in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+logger = logging.getLogger(__name__)
+
+CACHE_STATS = {"hits": 0, "misses": 0}
+"""Decomposition-cache counters for this process (tests and benchmarks read them)."""
+_CACHE_VERSION = "1"  # bump when the decomposition code changes what it writes
+
+
+def cache_dir() -> Path:
+    """``$MST_CACHE_DIR/coacd`` if set, else ``~/.cache/maniskill_tactile/coacd``."""
+    root = os.environ.get("MST_CACHE_DIR")
+    base = Path(root) if root else Path.home() / ".cache" / "maniskill_tactile"
+    return base / "coacd"
+
+
+# --- loading and validation --------------------------------------------------------------------------------------
+
+
+def load_mesh(path: str | Path, object_id: str = "?") -> trimesh.Trimesh:
+    """Load one mesh file as a single Trimesh; clear errors for missing, unreadable, empty or degenerate files."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{object_id}: mesh file not found: {path}")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as e:  # noqa: BLE001 - trimesh raises many types for bad files; say which file
+        raise ValueError(f"{object_id}: cannot read mesh {path}: {type(e).__name__}: {e}") from e
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise ValueError(f"{object_id}: {path} holds no triangle mesh (got {type(mesh).__name__})")
+    check_not_degenerate(mesh, f"{object_id}: {path}")
+    return mesh
+
+
+def check_not_degenerate(mesh: trimesh.Trimesh, what: str) -> None:
+    if len(mesh.faces) == 0 or len(mesh.vertices) < 4:
+        raise ValueError(f"{what}: mesh is empty ({len(mesh.vertices)} vertices, {len(mesh.faces)} faces)")
+    if not np.isfinite(mesh.vertices).all():
+        raise ValueError(f"{what}: mesh has NaN/inf vertex coordinates")
+    ext = mesh.extents
+    if ext.min() <= 1e-4 * max(ext.max(), 1e-12) or mesh.area <= 0:
+        raise ValueError(f"{what}: mesh is degenerate (flat or zero-area, extents {np.round(ext, 6).tolist()} m)")
+
+
+def check_units(mesh: trimesh.Trimesh, expected_longest_m: float | None, what: str) -> None:
+    """Catch millimetre (or otherwise mis-scaled) files: the longest extent must be near the real object's."""
+    longest = float(mesh.extents.max())
+    expected = expected_longest_m if expected_longest_m else 0.3  # unknown object: tabletop-sized
+    ratio = longest / expected
+    if ratio > 20:
+        hint = " - it looks like millimetres; export in metres" if 200 < ratio < 5000 else ""
+        raise ValueError(f"{what}: mesh is {longest:.4g} units long but the object is ~{expected:.3g} m{hint}")
+    if ratio < 0.05:
+        raise ValueError(f"{what}: mesh is {longest:.4g} units long but the object is ~{expected:.3g} m (wrong units?)")
+    if not 0.5 < ratio < 2:
+        logger.warning("%s: mesh is %.3f m long, catalog says %.3f m", what, longest, expected)
+
+
+# --- repair --------------------------------------------------------------------------------------------------
+
+
+def repair(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
+    """Merge seam vertices, drop degenerate/duplicate faces, make winding consistent and outward, fill small holes."""
+    m = mesh.copy()
+    # textured scans split vertices along UV seams: merging by position alone closes those cracks
+    m.merge_vertices(merge_tex=True, merge_norm=True)
+    m.update_faces(m.nondegenerate_faces())
+    m.update_faces(m.unique_faces())
+    m.remove_unreferenced_vertices()
+    trimesh.repair.fix_winding(m)
+    trimesh.repair.fill_holes(m)
+    trimesh.repair.fix_normals(m)
+    if m.is_watertight:
+        logger.debug("%s: watertight after repair (%d faces)", what, len(m.faces))
+    else:
+        logger.warning("%s: still not watertight after repair; coacd will remesh it (preprocess on)", what)
+    check_not_degenerate(m, what)
+    return m
+
+
+# --- object frame --------------------------------------------------------------------------------------------
+
+
+def canonical_transform(mesh: trimesh.Trimesh) -> np.ndarray:
+    """4x4 from the file frame to the object frame: yaw so x is the footprint's long side, bbox centre at 0."""
+    xy = mesh.convex_hull.vertices[:, :2] if len(mesh.vertices) > 3 else mesh.vertices[:, :2]
+    to_2d, ext2 = trimesh.bounds.oriented_bounds_2D(xy)
+    rot = np.eye(4)
+    rot[:2, :2] = to_2d[:2, :2]
+    if ext2[0] < ext2[1]:  # trimesh puts no order on the two sides; make x the longer one
+        rot[:2, :2] = np.array([[0.0, 1.0], [-1.0, 0.0]]) @ rot[:2, :2]
+    if np.linalg.det(rot[:3, :3]) < 0:  # a reflection would mirror the texture
+        rot[1, :2] *= -1
+    v = trimesh.transform_points(mesh.vertices, rot)
+    rot[:3, 3] = -(v.min(0) + v.max(0)) / 2
+    return rot
+
+
+def min_horizontal_width(mesh: trimesh.Trimesh) -> float:
+    """Narrowest width of the footprint (xy convex hull), over all yaws: what a top-down grasp closes across."""
+    hull = trimesh.convex.convex_hull(mesh.vertices)
+    pts = hull.vertices[:, :2]
+    from scipy.spatial import ConvexHull
+
+    h = pts[ConvexHull(pts).vertices]
+    edges = np.roll(h, -1, axis=0) - h
+    normals = np.stack([-edges[:, 1], edges[:, 0]], 1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    widths = np.ptp(h @ normals.T, axis=0)
+    return float(widths.min())
+
+
+# --- mass and inertia ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Unit-scale mass properties in the object frame."""
+
+    mass: float
+    com: np.ndarray  # (3,) metres
+    inertia: np.ndarray  # (3, 3) kg m^2 about the centre of mass
+
+    def scaled(self, scale: float, mass: float | None = None) -> MassProperties:
+        """The same body scaled uniformly; mass kept unless given (inertia ~ m L^2)."""
+        m = self.mass if mass is None else mass
+        return MassProperties(m, self.com * scale, self.inertia * (m / self.mass) * scale**2)
+
+    def principal(self) -> tuple[np.ndarray, np.ndarray]:
+        """(principal moments (3,), quaternion wxyz of the principal frame) - what SAPIEN's builder takes."""
+        w, vec = np.linalg.eigh(self.inertia)
+        if np.linalg.det(vec) < 0:
+            vec[:, 2] *= -1
+        mat = np.eye(4)
+        mat[:3, :3] = vec
+        return np.maximum(w, 1e-12), trimesh.transformations.quaternion_from_matrix(mat)
+
+
+def solid_mass_properties(parts: list[trimesh.Trimesh], mass: float) -> MassProperties:
+    """Uniform solid of total ``mass`` over watertight ``parts`` (overlaps between parts count twice)."""
+    vols = np.array([abs(p.volume) for p in parts])
+    if vols.sum() <= 0:
+        raise ValueError("solid mass properties need parts with positive volume")
+    density = mass / vols.sum()
+    masses = vols * density
+    coms = np.array([p.center_mass for p in parts])
+    com = (masses[:, None] * coms).sum(0) / mass
+    inertia = np.zeros((3, 3))
+    for p, m, c in zip(parts, masses, coms, strict=True):
+        i_own = p.moment_inertia * (m / p.mass) if p.mass > 0 else np.zeros((3, 3))  # trimesh: density 1, about COM
+        d = c - com
+        inertia += i_own + m * (d @ d * np.eye(3) - np.outer(d, d))
+    return MassProperties(mass, com, inertia)
+
+
+def shell_mass_properties(mesh: trimesh.Trimesh, mass: float) -> MassProperties:
+    """Thin shell: ``mass`` spread evenly over the surface (hollow objects: bottles, balls, pitcher, plate)."""
+    tri = mesh.triangles  # (F, 3, 3)
+    area = mesh.area_faces
+    total = area.sum()
+    s = tri.sum(1)
+    com = (area[:, None] * s / 3).sum(0) / total
+    # second moment of a uniform triangle: A/12 (sum_k v_k v_k^T + S S^T), S = sum of its vertices
+    second = (np.einsum("fki,fkj->fij", tri, tri) + np.einsum("fi,fj->fij", s, s)) / 12
+    c = (area[:, None, None] * second).sum(0) / total - np.outer(com, com)
+    inertia = mass * (np.trace(c) * np.eye(3) - c)
+    return MassProperties(mass, com, inertia)
+
+
+# --- convex decomposition --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CoacdParams:
+    """coacd settings chosen to take seconds, not minutes, on a 16k-face scan with 2 CPU cores."""
+
+    threshold: float = 0.1
+    """Concavity tolerance; 0.05 (coacd's default) doubles the parts and the time for little grasp benefit."""
+    max_convex_hull: int = 12
+    """Cap on parts: PhysX contact cost grows with parts x sub-scenes."""
+    decimate_faces: int = 2000
+    """Decimate the input to this many faces first (needs ``fast_simplification``; skipped without it)."""
+    resolution: int = 500
+    mcts_nodes: int = 10
+    mcts_iterations: int = 30
+    mcts_max_depth: int = 2
+    max_ch_vertex: int = 64
+    seed: int = 0
+
+
+def _mesh_key(mesh: trimesh.Trimesh, params: CoacdParams) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    h.update(json.dumps(asdict(params), sort_keys=True).encode())
+    h.update(_CACHE_VERSION.encode())
+    return h.hexdigest()[:32]
+
+
+def _decimate(mesh: trimesh.Trimesh, faces: int, what: str) -> trimesh.Trimesh:
+    if len(mesh.faces) <= faces:
+        return mesh
+    try:
+        out = mesh.simplify_quadric_decimation(face_count=faces)
+    except ImportError:
+        logger.warning("%s: fast_simplification not installed; running coacd on all %d faces (slower)",
+                       what, len(mesh.faces))
+        return mesh
+    out.merge_vertices()
+    return out
+
+
+def convex_decomposition(mesh: trimesh.Trimesh, params: CoacdParams | None = None, what: str = "mesh",
+                         cache: Path | None = None) -> tuple[list[trimesh.Trimesh], Path]:
+    """coacd parts of ``mesh`` and a PLY holding them all (SAPIEN loads it with ``load_multiple``).
+
+    Cached on disk under ``cache`` (default :func:`cache_dir`) keyed by the mesh's vertex/face bytes and
+    ``params``; a second call with the same input reads the cache and counts ``CACHE_STATS["hits"]``.
+    """
+    params = params or CoacdParams()
+    cache = cache or cache_dir()
+    key = _mesh_key(mesh, params)
+    npz, ply = cache / f"{key}.npz", cache / f"{key}.ply"
+    if npz.is_file() and ply.is_file():
+        CACHE_STATS["hits"] += 1
+        data = np.load(npz)
+        n = int(data["n"])
+        return [trimesh.Trimesh(data[f"v{i}"], data[f"f{i}"], process=False) for i in range(n)], ply
+    CACHE_STATS["misses"] += 1
+    import coacd
+
+    coacd.set_log_level("error")
+    src = _decimate(mesh, params.decimate_faces, what)
+    logger.info("%s: coacd on %d faces (cache miss, key %s)", what, len(src.faces), key)
+    raw = coacd.run_coacd(
+        coacd.Mesh(np.asarray(src.vertices), np.asarray(src.faces)),
+        threshold=params.threshold, max_convex_hull=params.max_convex_hull,
+        # decimation leaves a few cracks in a watertight scan; coacd's remeshing (preprocess) is only worth its
+        # cost when the scan itself was open
+        preprocess_mode="off" if mesh.is_watertight else "on", preprocess_resolution=30,
+        resolution=params.resolution,
+        mcts_nodes=params.mcts_nodes, mcts_iterations=params.mcts_iterations, mcts_max_depth=params.mcts_max_depth,
+        decimate=True, max_ch_vertex=params.max_ch_vertex, seed=params.seed,
+    )
+    parts = [trimesh.Trimesh(v, f, process=False) for v, f in raw]
+    if not parts:
+        raise ValueError(f"{what}: coacd returned no convex parts")
+    return parts, write_parts(parts, cache, key)
+
+
+def write_parts(parts: list[trimesh.Trimesh], cache: Path, key: str) -> Path:
+    """Write parts as ``<key>.ply`` (for SAPIEN) and ``<key>.npz`` (exact parts for us), atomically."""
+    cache.mkdir(parents=True, exist_ok=True)
+    npz, ply = cache / f"{key}.npz", cache / f"{key}.ply"
+    arrays = {"n": np.array(len(parts))}
+    for i, p in enumerate(parts):
+        arrays[f"v{i}"], arrays[f"f{i}"] = np.asarray(p.vertices), np.asarray(p.faces)
+    tmp = cache / f"{key}.{os.getpid()}.tmp"
+    # parts keep separate vertex indices in the PLY, which is how load_multiple tells them apart
+    trimesh.util.concatenate(parts).export(tmp, file_type="ply")
+    os.replace(tmp, ply)
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+    os.replace(tmp, npz)
+    return ply
