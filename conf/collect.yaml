@@ -1,0 +1,64 @@
+# Dataset collection: python -m maniskill_tactile.collect out=data/paper24 workers=2
+# Stages: select (object selection) -> collect (chunks of attempts -> shards) -> merge (balance, index, card).
+defaults:
+  - objects: paper24
+  - _self_
+
+out: data/${hydra:runtime.choices.objects}  # dataset folder (relative to the working directory)
+stage: all          # all | select | collect | merge  (all = select + collect, then merge when num_shards == 1)
+num_samples: 10000  # global budget on index.csv rows (null = no budget)
+workers: 1          # processes on this machine (each its own env); objects are the tasks
+shard: 0            # this job's part of the objects when many jobs (machines) share the work ...
+num_shards: 1       # ... objects[shard::num_shards]; then run stage=merge once
+seed: 0             # base seed; every attempt's seed is derived from (seed, stage, object, scale, attempt)
+repair: false       # merge: set damaged shards aside and index the intact ones
+progress: true
+
+selection:
+  enabled: true
+  scales: ${objects.scales}
+  attempts_per_scale: 100
+  chunk_size: 25
+  min_success: 0.25    # keep an object if some scale has success share > this
+  tactile_attempts: 150  # ... and a valid two-pad reading within this many attempts at its best scale
+  fixed_scale: null    # scale for every object when enabled=false
+  scales_file: null    # YAML object -> scale (e.g. an edited selection/scales.yaml); overrides selection
+
+collection:
+  valid_per_object: 500       # stop an object once it has this many valid attempts ...
+  max_attempts_per_object: 1500  # ... or after this many attempts
+  chunk_size: 50              # attempts per work unit (= per shard file)
+  compression: lzf            # lzf | gzip | none
+
+balance:
+  max_per_object: ${collection.valid_per_object}
+  unknown_below: null   # objects with fewer valid attempts are "unknown" (default: max_per_object)
+  split: null           # fix the split instead: {object_id: known|unknown}
+  unknown_objects: null # ... or list the unknown objects (all others known)
+
+attempt:
+  backend: sim          # sim (ManiSkill env + run_grasp_episode) | fake (no simulator) | module:factory
+  num_envs: 1           # attempts per env step batch
+  env_id: TactileGraspStability-v1
+  mesh_source: ${objects.source}
+  ycb_root: ${objects.ycb_root}
+  env:                  # extra gym.make kwargs
+    side_camera_size: 224
+  planner:
+    _target_: maniskill_tactile.grasp.planner.AnalyticPlanner
+  perturbation: null    # e.g. {_target_: maniskill_tactile.grasp.planner.GraspPerturbation}
+  episode_fn: maniskill_tactile.grasp.episode:run_grasp_episode
+  fake:                 # FakeEnv fields for backend=fake
+    image_size: 16
+    tactile_size: [12, 10]
+    delay_s: 0.0
+    reject_share: 0.3
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: ${out}/logs/${now:%Y%m%d-%H%M%S}
+  sweep:
+    dir: ${out}/logs/multirun-${now:%Y%m%d-%H%M%S}
+    subdir: shard${shard}

@@ -1,0 +1,157 @@
+"""Attempt backends: what runs one batch of grasp attempts for an (object, scale).
+
+A backend pairs an env factory with an episode function of the signature of
+``maniskill_tactile.grasp.episode.run_grasp_episode(env, seeds, planner, perturbation) -> EpisodeResult``, so the
+collection code runs unchanged on the real simulator or on :mod:`.fake` (tests, demos). Each worker process
+builds its own backend from the (picklable) config and keeps one env alive while it works on the same
+(object, scale).
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+REAL_EPISODE = "maniskill_tactile.grasp.episode:run_grasp_episode"
+ENV_ID = "TactileGraspStability-v1"
+
+
+def import_name(name: str):
+    """``"pkg.module:attr"`` (or ``"pkg.module.attr"``) -> the object."""
+    mod, _, attr = name.partition(":") if ":" in name else name.rpartition(".")
+    try:
+        return getattr(importlib.import_module(mod), attr)
+    except (ImportError, AttributeError) as e:
+        raise ImportError(f"cannot import {name!r} ({e}); expected 'package.module:attribute'") from e
+
+
+@dataclass
+class Batch:
+    """Concatenation of episode results in attempt order (same fields as ``EpisodeResult``)."""
+
+    sample: dict[str, np.ndarray]
+    label: np.ndarray
+    reject_reason: list[str]
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def concat_results(results: Sequence, take: Sequence[int]) -> Batch:
+    """Concatenate batched results, keeping the first ``take[i]`` attempts of result i (the rest was padding)."""
+    sample = {
+        k: np.concatenate([np.asarray(r.sample[k])[:n] for r, n in zip(results, take, strict=True)])
+        for k in results[0].sample
+    }
+    timings: dict[str, float] = {}
+    for r in results:
+        for k, v in (r.timings or {}).items():
+            timings[k] = timings.get(k, 0.0) + float(v)
+    return Batch(
+        sample=sample,
+        label=np.concatenate(
+            [np.asarray(r.label, dtype=bool)[:n] for r, n in zip(results, take, strict=True)]
+        ),
+        reject_reason=[
+            x or "" for r, n in zip(results, take, strict=True) for x in list(r.reject_reason)[:n]
+        ],
+        timings=timings,
+    )
+
+
+class AttemptBackend:
+    """Runs attempts for (object, scale) in batches of the env's ``num_envs``, re-using the env between calls."""
+
+    def __init__(
+        self,
+        make_env: Callable[[str, float], object],
+        episode_fn: Callable,
+        num_envs: int = 1,
+        planner: object = None,
+        perturbation: object = None,
+    ):
+        if num_envs < 1:
+            raise ValueError(f"attempt.num_envs must be >= 1, got {num_envs}")
+        self.make_env, self.episode_fn, self.num_envs = make_env, episode_fn, num_envs
+        self.planner, self.perturbation = planner, perturbation
+        self._env, self._key = None, None
+
+    def env(self, object_id: str, scale: float):
+        key = (object_id, round(float(scale), 6))
+        if key != self._key:
+            self.close()
+            self._env, self._key = self.make_env(object_id, float(scale)), key
+        return self._env
+
+    def run(self, object_id: str, scale: float, seeds: Sequence[int]) -> Batch:
+        env, b = self.env(object_id, scale), self.num_envs
+        results, take = [], []
+        for i in range(0, len(seeds), b):
+            part = [int(s) for s in seeds[i : i + b]]
+            take.append(len(part))
+            # a vectorised env always runs num_envs attempts: pad with the last seed, drop the padding after
+            part += [part[-1]] * (b - len(part))
+            results.append(self.episode_fn(env, part, self.planner, self.perturbation))
+        return concat_results(results, take)
+
+    def close(self) -> None:
+        if self._env is not None and hasattr(self._env, "close"):
+            self._env.close()
+        self._env, self._key = None, None
+
+
+def sim_backend(
+    env_id: str = ENV_ID,
+    num_envs: int = 1,
+    mesh_source: str = "auto",
+    ycb_root: str | None = None,
+    env: dict | None = None,
+    planner: dict | None = None,
+    perturbation: dict | None = None,
+    episode_fn: str = REAL_EPISODE,
+    **_: object,
+) -> AttemptBackend:
+    """The real backend: ``gym.make(env_id, ...)`` per (object, scale) and ``run_grasp_episode``."""
+    import gymnasium as gym
+    from hydra.utils import instantiate
+
+    import maniskill_tactile.envs  # noqa: F401  (registers the task and robot with ManiSkill)
+
+    env_kwargs = dict(env or {})
+
+    def make_env(object_id: str, scale: float):
+        log.debug("gym.make(%s, object=%s, scale=%.2f)", env_id, object_id, scale)
+        return gym.make(
+            env_id,
+            num_envs=num_envs,
+            object_ids=[object_id],
+            object_scales=[scale],
+            mesh_source=mesh_source,
+            ycb_root=ycb_root,
+            **env_kwargs,
+        )
+
+    return AttemptBackend(
+        make_env,
+        import_name(episode_fn),
+        num_envs=num_envs,
+        planner=instantiate(planner) if planner else None,
+        perturbation=instantiate(perturbation) if perturbation else None,
+    )
+
+
+def make_backend(cfg: dict) -> AttemptBackend:
+    """Build the backend named by ``cfg["backend"]``: "sim", "fake" or "module:factory" (called with cfg)."""
+    cfg = dict(cfg)
+    name = cfg.pop("backend", "sim")
+    if name == "sim":
+        return sim_backend(**cfg)
+    if name == "fake":
+        from .fake import fake_backend
+
+        return fake_backend(num_envs=cfg.get("num_envs", 1), **(cfg.get("fake") or {}))
+    return import_name(name)(**cfg)

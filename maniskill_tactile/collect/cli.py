@@ -1,0 +1,42 @@
+"""Hydra entry points: ``python -m maniskill_tactile.collect ...`` and ``python -m maniskill_tactile.collect.merge``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+# absolute: under `python -m` Hydra would resolve a relative path as a Python module
+CONFIG_PATH = str(Path(__file__).resolve().parents[2] / "conf")
+
+
+def _argv_flags() -> None:
+    # `--repair` reads better than `repair=true` on a command line; Hydra only knows key=value overrides
+    sys.argv = ["repair=true" if a == "--repair" else a for a in sys.argv]
+
+
+@hydra.main(config_path=CONFIG_PATH, config_name="collect", version_base=None)
+def _main(cfg: DictConfig) -> None:
+    from .pipeline import collect
+
+    collect(cfg)
+
+
+@hydra.main(config_path=CONFIG_PATH, config_name="collect", version_base=None)
+def _merge(cfg: DictConfig) -> None:
+    from .pipeline import collect
+
+    cfg.stage = "merge"
+    collect(cfg)
+
+
+def main() -> None:
+    _argv_flags()
+    _main()
+
+
+def merge_main() -> None:
+    _argv_flags()
+    _merge()

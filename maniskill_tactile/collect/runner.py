@@ -1,0 +1,276 @@
+"""The worker loop: per object, selection then collection, chunk by chunk, resuming from what is on disk.
+
+A work unit is one chunk of attempts of one (object, scale) -> one shard (collection) or one metadata CSV
+(selection). A chunk whose file exists is never re-run, so a killed run loses at most the chunks in flight. The
+chunks an object needs are decided in order (run chunk k only while chunks < k hold fewer valid attempts than the
+target), which makes the set of chunks -- and hence the dataset -- the same for any number of workers or shard
+jobs. Objects are the tasks handed to the worker pool: each worker keeps one env for the object it works on.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import queue as queue_mod
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .backends import AttemptBackend, make_backend
+from .progress import Progress
+from .seeds import chunk_ranges, derive_seed, scale_tag
+from .selection import Decision, ScaleStats, best_scale, decide
+from .storage import (
+    atomic_write_text,
+    attempt_rows,
+    read_csv,
+    rejected_path,
+    shard_done,
+    write_csv,
+    write_shard,
+)
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything a worker needs (plain data, so it pickles into spawned processes)."""
+
+    out: str
+    seed: int = 0
+    scales: tuple[float, ...] = (0.6, 0.7, 0.8, 0.9)
+    selection: bool = True
+    selection_attempts: int = 100  # per scale
+    selection_chunk: int = 25
+    min_success: float = 0.25
+    tactile_attempts: int = 150
+    fixed_scale: float | None = None  # used when selection is off
+    scales_file: str | None = None  # object -> scale; overrides selection
+    valid_per_object: int = 500
+    max_attempts_per_object: int = 1500
+    chunk_size: int = 50
+    compression: str = "lzf"
+
+    @property
+    def root(self) -> Path:
+        return Path(self.out)
+
+
+def selection_dir(root: Path) -> Path:
+    return Path(root) / "selection"
+
+
+def selection_chunk_path(root: Path, obj: str, scale: float, chunk: int) -> Path:
+    return selection_dir(root) / "attempts" / f"{obj}-{scale_tag(scale)}-c{chunk:04d}.csv"
+
+
+def decision_path(root: Path, obj: str) -> Path:
+    return selection_dir(root) / "decisions" / f"{obj}.yaml"
+
+
+def shard_path(root: Path, obj: str, scale: float, chunk: int) -> Path:
+    return Path(root) / "shards" / f"{obj}-{scale_tag(scale)}-c{chunk:04d}.h5"
+
+
+def read_decision(root: Path, obj: str) -> Decision | None:
+    p = decision_path(root, obj)
+    if not p.exists():
+        return None
+    d = yaml.safe_load(p.read_text())
+    return Decision(**d)
+
+
+class ObjectWorker:
+    """Runs (or resumes) selection and collection of single objects with one backend."""
+
+    def __init__(self, settings: Settings, backend: AttemptBackend, report=None):
+        self.s, self.backend = settings, backend
+        self.report = report or (lambda *a: None)
+
+    # --- selection ---------------------------------------------------------------------------------------------
+    def _selection_chunk(self, obj: str, scale: float, chunk: int, a: int, b: int) -> list[dict]:
+        path = selection_chunk_path(self.s.root, obj, scale, chunk)
+        if path.exists():
+            rows = read_csv(path)
+        else:
+            attempts = list(range(a, b))
+            seeds = [derive_seed(self.s.seed, "selection", obj, scale, i) for i in attempts]
+            result = self.backend.run(obj, scale, seeds)
+            rows = attempt_rows(result, obj, scale, attempts, seeds)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_csv(path, rows)
+        self.report("sel", obj, len(rows))
+        return rows
+
+    def _selection_rows(self, obj: str, scale: float, start: int, stop: int) -> list[dict]:
+        size = self.s.selection_chunk
+        # chunks are aligned to multiples of the chunk size, so the tactile window re-uses the first chunks
+        return [
+            r
+            for a, b in chunk_ranges(start, stop, size)
+            for r in self._selection_chunk(obj, scale, a // size, a, b)
+        ]
+
+    def select(self, obj: str) -> Decision:
+        s = self.s
+        if s.scales_file is not None:
+            from .selection import read_scales
+
+            scales = read_scales(Path(s.scales_file))
+            d = Decision(obj, scales.get(obj), "scales_file" if obj in scales else "not_in_scales_file")
+        elif not s.selection:
+            if s.fixed_scale is None:
+                raise ValueError(
+                    "selection.enabled=false needs selection.fixed_scale (or selection.scales_file)"
+                )
+            d = Decision(obj, float(s.fixed_scale), "fixed")
+        else:
+            self.report("sel_start", obj, len(s.scales) * s.selection_attempts)
+            stats = []
+            for scale in s.scales:
+                rows = self._selection_rows(obj, scale, 0, s.selection_attempts)
+                stats.append(
+                    ScaleStats(
+                        obj,
+                        float(scale),
+                        len(rows),
+                        sum(int(r["label"]) for r in rows),
+                        sum(r["reason"] == "" for r in rows),
+                    )
+                )
+            best = best_scale(stats, s.min_success)
+            valid = n = 0
+            if best is not None:
+                valid, n = best.valid, best.attempts
+                if valid == 0 and s.tactile_attempts > s.selection_attempts:
+                    # no valid reading yet: extend the tactile window at the chosen scale
+                    self.report("sel_extra", obj, s.tactile_attempts - s.selection_attempts)
+                    rows = self._selection_rows(obj, best.scale, s.selection_attempts, s.tactile_attempts)
+                    valid, n = sum(r["reason"] == "" for r in rows), n + len(rows)
+            d = decide(obj, stats, s.min_success, valid, n)
+        path = decision_path(s.root, obj)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, yaml.safe_dump(asdict(d), sort_keys=True))
+        return d
+
+    # --- collection --------------------------------------------------------------------------------------------
+    def collect(self, obj: str, scale: float) -> dict:
+        s = self.s
+        target, cap = s.valid_per_object, s.max_attempts_per_object
+        self.report("col_start", obj, target)
+        valid = attempts = valid_successes = 0
+        for chunk, (a, b) in enumerate(chunk_ranges(0, cap, s.chunk_size)):
+            if valid >= target:
+                break
+            path = shard_path(s.root, obj, scale, chunk)
+            info = shard_done(path)
+            if info is not None:
+                n, n_att, n_succ = info.rows, info.attempts, int(info.label.sum())
+            else:
+                n, n_att, n_succ = self._collect_chunk(path, obj, scale, chunk, a, b)
+            valid, attempts, valid_successes = valid + n, attempts + n_att, valid_successes + n_succ
+            self.report("col", obj, n_att, n)
+        return dict(
+            object_id=obj, scale=scale, attempts=attempts, valid=valid, valid_successes=valid_successes
+        )
+
+    def _collect_chunk(
+        self, path: Path, obj: str, scale: float, chunk: int, a: int, b: int
+    ) -> tuple[int, int, int]:
+        attempts = list(range(a, b))
+        seeds = [derive_seed(self.s.seed, "collect", obj, scale, i) for i in attempts]
+        result = self.backend.run(obj, scale, seeds)
+        rejected = np.asarray([r != "" for r in result.reject_reason])
+        kept = np.flatnonzero(~rejected)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # the sidecar goes first: a shard with its final name then always has its rejected metadata
+        write_csv(rejected_path(path), attempt_rows(result, obj, scale, attempts, seeds, rejected))
+        attrs = dict(
+            object_id=obj, scale=float(scale), chunk=chunk, first_attempt=a, attempts=len(attempts),
+            seed_base=self.s.seed, stage="collect",
+            **{f"time_{k}": float(v) for k, v in result.timings.items()},
+        )  # fmt: skip
+        n = write_shard(path, result.sample, kept, attempts, attrs, self.s.compression)
+        return n, len(attempts), int(np.asarray(result.label)[kept].sum())
+
+    def process(self, obj: str, stages: tuple[str, ...]) -> dict:
+        d = self.select(obj)
+        out = dict(object_id=obj, decision=d.reason, scale=d.scale, attempts=0, valid=0, valid_successes=0)
+        if "collect" in stages and d.scale is not None:
+            out.update(self.collect(obj, d.scale))
+        self.report("done", obj, out)
+        return out
+
+
+# --- worker pool -------------------------------------------------------------------------------------------------
+_WORKER: ObjectWorker | None = None
+
+
+def _init_worker(settings: Settings, attempt_cfg: dict, q) -> None:
+    global _WORKER
+    logging.basicConfig(level=logging.WARNING)
+    _WORKER = ObjectWorker(settings, make_backend(attempt_cfg), lambda *a: q.put(a))
+
+
+def _task(obj: str, stages: tuple[str, ...]) -> dict:
+    return _WORKER.process(obj, stages)
+
+
+def run_objects(
+    objects: list[str],
+    settings: Settings,
+    attempt_cfg: dict,
+    workers: int = 1,
+    stages: tuple[str, ...] = ("select", "collect"),
+    progress: bool = True,
+) -> list[dict]:
+    """Run selection (+ collection) of ``objects``; ``workers`` > 1 uses that many spawned processes."""
+    bars = Progress(objects, settings, enabled=progress, collect="collect" in stages)
+    try:
+        if workers <= 1:
+            worker = ObjectWorker(settings, make_backend(attempt_cfg), bars.handle)
+            try:
+                results = [worker.process(o, stages) for o in objects]
+            finally:
+                worker.backend.close()
+        else:
+            results = _run_pool(objects, settings, attempt_cfg, workers, stages, bars)
+    finally:
+        bars.close()
+    order = {o: i for i, o in enumerate(objects)}
+    return sorted(results, key=lambda r: order[r["object_id"]])
+
+
+def _run_pool(objects, settings, attempt_cfg, workers, stages, bars) -> list[dict]:
+    # spawn, not fork: SAPIEN/render state must not be inherited; each worker builds its own env. A process
+    # pool executor (unlike multiprocessing.Pool) fails loudly when a worker dies instead of hanging.
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    n = min(workers, len(objects))
+    with ProcessPoolExecutor(
+        n, mp_context=ctx, initializer=_init_worker, initargs=(settings, attempt_cfg, q)
+    ) as ex:
+        pending = [ex.submit(_task, o, stages) for o in objects]
+        try:
+            while True:
+                try:
+                    bars.handle(*q.get(timeout=0.2))
+                    continue
+                except queue_mod.Empty:
+                    pass
+                for f in pending:
+                    if f.done() and f.exception() is not None:
+                        raise f.exception()
+                if all(f.done() for f in pending):
+                    break
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            raise
+        while not q.empty():
+            bars.handle(*q.get())
+        return [f.result() for f in pending]

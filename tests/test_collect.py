@@ -1,0 +1,240 @@
+"""Dataset collection on the fake (simulator-free) backend: pure rules, end to end, resume, corruption."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import h5py
+import pytest
+from hydra import compose, initialize_config_dir
+
+from maniskill_tactile import keys
+from maniskill_tactile.collect import (
+    CorruptShardError,
+    ScaleStats,
+    balanced_counts,
+    best_scale,
+    collect,
+    decide,
+    derive_seed,
+    plan_balance,
+    read_index,
+    take_rows,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+OBJECTS = ["obj_a", "obj_b"]
+TINY = [
+    "attempt.backend=fake",
+    "selection.attempts_per_scale=8",
+    "selection.chunk_size=4",
+    "selection.tactile_attempts=12",
+    "collection.valid_per_object=10",
+    "collection.max_attempts_per_object=40",
+    "collection.chunk_size=5",
+    "num_samples=null",
+    "progress=false",
+]
+
+
+@pytest.fixture(scope="module")
+def conf_dir(tmp_path_factory) -> Path:
+    """The real collect.yaml plus a 2-object ``objects=tiny`` set (independent of the catalog's object lists)."""
+    d = tmp_path_factory.mktemp("conf")
+    shutil.copy(REPO / "conf" / "collect.yaml", d / "collect.yaml")
+    (d / "objects").mkdir()
+    (d / "objects" / "tiny.yaml").write_text(
+        f"ids: {OBJECTS}\nsource: auto\nycb_root: null\nscales: [0.6, 0.7, 0.8, 0.9]\n"
+    )
+    return d
+
+
+def tiny_cfg(conf_dir: Path, out: Path, *extra: str):
+    with initialize_config_dir(config_dir=str(conf_dir), version_base=None):
+        return compose("collect", overrides=["objects=tiny", f"out={out}", *TINY, *extra])
+
+
+def index_rows(root: Path) -> list[dict]:
+    return read_index(root)
+
+
+# --- pure rules ---------------------------------------------------------------------------------------------------
+def test_balance_paper_example_and_edge_cases():
+    assert balanced_counts(200, 500, 500) == (200, 300)  # the paper's 700 attempts with 200 successes
+    assert balanced_counts(400, 300, 500) == (250, 250)
+    assert balanced_counts(450, 50, 500) == (450, 50)
+    assert balanced_counts(3, 2, 500) == (3, 2)
+    assert sum(balanced_counts(7, 9, 5)) == 5
+
+
+def test_plan_balance_unknown_rule_fixed_split_and_budget():
+    counts = {"a": (400, 300), "b": (100, 200), "c": (600, 0)}
+    plans = plan_balance(counts, max_per_object=500)
+    assert (plans["a"].successes, plans["a"].failures, plans["a"].split) == (250, 250, "known")
+    assert (plans["b"].total, plans["b"].split) == (300, "unknown")  # < 500 valid -> unknown (paper)
+    assert (plans["c"].successes, plans["c"].failures) == (500, 0)
+    fixed = plan_balance(counts, max_per_object=500, split={"b": "known", "c": "unknown"})
+    assert [fixed[o].split for o in "abc"] == ["known", "known", "unknown"]
+    budget = plan_balance(counts, max_per_object=500, num_samples=900)
+    assert sum(p.total for p in budget.values()) <= 900
+    assert budget["b"].total == 300 and budget["a"].total == budget["c"].total == 300  # water filling
+    with pytest.raises(ValueError, match="known"):
+        plan_balance(counts, split={"a": "train"})
+
+
+def test_take_rows_picks_earliest_of_each_class():
+    labels = [1, 1, 0, 1, 0, 0, 1]
+    assert take_rows(labels, 2, 1) == [0, 1, 2]
+    assert take_rows(labels, 1, 3) == [0, 2, 4, 5]
+    with pytest.raises(ValueError):
+        take_rows(labels, 5, 0)
+
+
+def test_selection_picks_best_scale_on_constructed_statistics():
+    stats = [
+        ScaleStats("x", 0.6, 100, 20, 90),
+        ScaleStats("x", 0.7, 100, 45, 80),
+        ScaleStats("x", 0.8, 100, 60, 70),
+        ScaleStats("x", 0.9, 100, 60, 75),  # tie on success share: the higher valid share wins
+    ]
+    assert best_scale(stats, 0.25).scale == 0.9
+    assert decide("x", stats, 0.25, tactile_valid=3, tactile_attempts=100).scale == 0.9
+    low = [ScaleStats("y", s, 100, 25, 100) for s in (0.6, 0.7)]  # exactly 25 % is not > 25 %
+    assert decide("y", low, 0.25, 10, 100).reason == "low_success"
+    assert decide("x", stats, 0.25, tactile_valid=0, tactile_attempts=150).reason == "no_tactile"
+
+
+def test_seeds_are_deterministic_and_distinct():
+    s = derive_seed(0, "collect", "obj_a", 0.7, 3)
+    assert s == derive_seed(0, "collect", "obj_a", 0.7000001, 3)
+    others = {derive_seed(0, "selection", "obj_a", 0.7, 3), derive_seed(0, "collect", "obj_b", 0.7, 3),
+              derive_seed(0, "collect", "obj_a", 0.8, 3), derive_seed(0, "collect", "obj_a", 0.7, 4),
+              derive_seed(1, "collect", "obj_a", 0.7, 3)}  # fmt: skip
+    assert s not in others and len(others) == 5
+    assert 0 <= s < 2**31
+
+
+# --- end to end -----------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiny_dataset(conf_dir, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("tiny")
+    collect(tiny_cfg(conf_dir, out), command="pytest")
+    return out
+
+
+def test_tiny_collection_index_matches_shards(tiny_dataset):
+    root = tiny_dataset
+    rows = index_rows(root)
+    assert rows and [int(r["sample_id"]) for r in rows] == list(range(len(rows)))
+    assert set(r["object_id"] for r in rows) == set(OBJECTS)
+    for r in rows:
+        with h5py.File(root / r["shard"], "r") as f:
+            i = int(r["row"])
+            assert f.attrs["complete"] and int(f.attrs["rows"]) == f[keys.LABEL].shape[0]
+            assert int(f[keys.SEED][i]) == int(r["seed"])
+            assert int(f[keys.LABEL][i]) == int(r["label"])
+            assert f[keys.OBJECT_ID][i].decode() == r["object_id"]
+            assert f[keys.SIDE_RGB].shape[1:] == (16, 16, 3) and f[keys.SIDE_RGB].chunks[0] == 1
+            assert f[keys.SIDE_RGB].compression == "lzf"
+    assert len({(r["shard"], r["row"]) for r in rows}) == len(rows)
+
+
+def test_tiny_collection_balance_selection_and_card(tiny_dataset):
+    root = tiny_dataset
+    rows = index_rows(root)
+    per_obj = Counter((r["object_id"], r["label"]) for r in rows)
+    for o in OBJECTS:
+        n_s, n_f = per_obj[(o, "1")], per_obj[(o, "0")]
+        assert 0 < n_s + n_f <= 10
+        valid = [(int(a), int(y)) for sh in sorted((root / "shards").glob(f"{o}-*.h5"))
+                 for a, y in zip(h5py.File(sh)["attempt"][:], h5py.File(sh)[keys.LABEL][:], strict=True)]  # fmt: skip
+        s, f = sum(y for _, y in valid), sum(1 - y for _, y in valid)
+        assert (n_s, n_f) == balanced_counts(s, f, 10)
+    with open(root / "selection" / "report.csv") as fh:
+        report = list(csv.DictReader(fh))
+    scales = (root / "selection" / "scales.yaml").read_text()
+    for o in OBJECTS:
+        mine = [r for r in report if r["object_id"] == o]
+        best = max(
+            mine, key=lambda r: (float(r["success_share"]), float(r["valid_share"]), -float(r["scale"]))
+        )
+        assert f"{o}: {float(best['scale'])}" in scales
+        assert {r["scale"] for r in rows if r["object_id"] == o} == {f"{float(best['scale']):.4f}"}
+    rejected = list(csv.DictReader(open(root / "rejected.csv")))
+    assert rejected and all(r["reason"] in keys.REJECT_REASONS for r in rejected)
+    card = (root / "README.md").read_text()
+    assert "command: `pytest`" in card and "Resolved config" in card and "success share" in card
+    for reason, n in Counter(r["reason"] for r in rejected).items():
+        assert f"| {reason} | {n} |" in card
+
+
+def test_rerun_only_redoes_missing_chunks_over_a_leftover_tmp(conf_dir, tiny_dataset, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_dataset, out)
+    before = (out / "index.csv").read_text()
+    lost = sorted((out / "shards").glob("obj_a-*.h5"))[-1]
+    lost.unlink()  # as if killed while writing it: only a half-written temporary is left
+    lost.with_name(lost.name + ".tmp").write_bytes(b"half a file")
+    stamp = {p: p.stat().st_mtime_ns for p in (out / "shards").glob("*.h5")}
+    collect(tiny_cfg(conf_dir, out), command="pytest")
+    assert {p: p.stat().st_mtime_ns for p in (out / "shards").glob("*.h5") if p != lost} == stamp
+    assert lost.exists() and not lost.with_name(lost.name + ".tmp").exists()
+    assert (out / "index.csv").read_text() == before
+
+
+def test_corrupt_shard_is_named_and_repair_rebuilds(conf_dir, tiny_dataset, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_dataset, out)
+    before = (out / "index.csv").read_text()
+    victim = sorted((out / "shards").glob("obj_b-*.h5"))[0]
+    data = victim.read_bytes()
+    victim.write_bytes(data[: len(data) // 2])  # truncated
+    with pytest.raises(CorruptShardError, match=victim.name):
+        collect(tiny_cfg(conf_dir, out, "stage=merge"))
+    collect(tiny_cfg(conf_dir, out, "stage=merge", "repair=true"))
+    assert not victim.exists() and victim.with_name(victim.name + ".corrupt").exists()
+    rows = index_rows(out)
+    assert rows and victim.name not in {Path(r["shard"]).name for r in rows}
+    collect(tiny_cfg(conf_dir, out))  # re-collects the set-aside chunk
+    assert (out / "index.csv").read_text() == before
+
+
+def test_resume_after_kill_gives_identical_index(conf_dir, tmp_path):
+    reference = tmp_path / "reference"
+    collect(tiny_cfg(conf_dir, reference), command="pytest")
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "maniskill_tactile.collect", f"hydra.searchpath=[file://{conf_dir}]", "objects=tiny",
+           f"out={out}", *TINY, "attempt.fake.delay_s=0.05"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while len(list((out / "shards").glob("*.h5"))) < 2:
+            assert proc.poll() is None, "collection ended before it could be killed"
+            assert time.time() < deadline, "no shards appeared"
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not (out / "index.csv").exists()  # it really died mid-run
+    done = subprocess.run(cmd[:-1], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (out / "index.csv").read_text() == (reference / "index.csv").read_text()
+    assert (out / "rejected.csv").read_text() == (reference / "rejected.csv").read_text()
+
+
+def test_bad_user_input_is_reported(conf_dir, tmp_path):
+    with pytest.raises(ValueError, match="stage"):
+        collect(tiny_cfg(conf_dir, tmp_path, "stage=everything"))
+    with pytest.raises(ValueError, match="fixed_scale"):
+        collect(tiny_cfg(conf_dir, tmp_path, "selection.enabled=false"))
+    with pytest.raises(ValueError, match="no selection decision"):
+        collect(tiny_cfg(conf_dir, tmp_path / "empty", "stage=merge"))
