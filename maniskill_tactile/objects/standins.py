@@ -43,6 +43,9 @@ def _xprism(length, dy, dz, at=(0, 0, 0), sections=6) -> trimesh.Trimesh:
 
 def _ellipsoid(dx, dy, dz, at=(0, 0, 0)) -> trimesh.Trimesh:
     m = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    # turn a facet to face straight down: resting on a vertex, the ball would roll onto a facet first
+    down = m.face_normals[np.argmin(m.face_normals[:, 2])]
+    m.apply_transform(trimesh.geometry.align_vectors(down, [0, 0, -1]))
     m.apply_scale((dx, dy, dz))
     return m.apply_translation(at)
 
