@@ -1,0 +1,277 @@
+"""TactileGraspStability-v1: one object on a table, a top-down grasp, DIGIT tactile pads (Chumbley et al. 2022)."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+import sapien
+import torch
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.scene_builder.table import TableSceneBuilder
+from mani_skill.utils.structs.pose import Pose
+from mani_skill.utils.structs.types import SimConfig
+
+from maniskill_tactile import keys
+from maniskill_tactile.envs import scene_parts
+
+log = logging.getLogger(__name__)
+
+ROBOT_BASE = (-0.615, 0.0, 0.0)
+# arm folded back and up, hand pointing down: out of the overhead camera's view, so planning depth sees only the scene
+READY_QPOS = (0.0, -0.6, 0.0, -2.6, 0.0, 2.0, np.pi / 4, 0.04, 0.04)
+
+
+@register_env("TactileGraspStability-v1", max_episode_steps=400)
+class TactileGraspStabilityEnv(BaseEnv):
+    """
+    **Task Description:**
+    A top-down parallel-jaw grasp of one object on a table with DIGIT-style tactile pads (Chumbley et al., CRV 2022).
+    The scripted episode (`maniskill_tactile.grasp.episode.run_grasp_episode`) plans a grasp from the overhead depth
+    image, closes until both pads feel >= 2 N, records one sample (`capture_sample`) and lifts 0.18 m.
+
+    **Randomizations:**
+    - sub-scene i holds object_ids[i % len(object_ids)] at object_scales[i % len(object_scales)]
+    - the object's xy is uniform in [-workspace, workspace]^2 around the table centre, its yaw uniform in [0, 2 pi);
+      it rests on the table (and is settled for `settle_time` seconds)
+
+    **Success Conditions:**
+    - after `mark_lift_start()`, the object rose >= `success_ratio` (80 %) of the gripper's rise, and the gripper
+      rose at least `min_lift` (so a not-yet-lifted grasp is not a success)
+    """
+
+    SUPPORTED_ROBOTS = ["panda_digit", "panda"]
+    SUPPORTED_REWARD_MODES = ("sparse", "none")
+    SUPPORTED_OBS_MODES = ("none", "state_dict", "state", "sensor_data", "rgbd", "rgb", "depth")
+
+    def __init__(
+        self,
+        *args,
+        robot_uids: str = "panda_digit",
+        object_ids: list[str] | tuple[str, ...] = ("005_tomato_soup_can",),
+        object_scales: list[float] | tuple[float, ...] = (0.8,),
+        mesh_source: str = "auto",
+        ycb_root: str | None = None,
+        tactile: dict | None = None,
+        side_camera_size: int = 224,
+        overhead_camera_size: int = 300,
+        workspace: float = 0.1,
+        object_friction: float | None = None,
+        settle_time: float = 0.1,
+        success_ratio: float = 0.8,
+        min_lift: float = 0.02,
+        sim_freq: int = 100,
+        control_freq: int = 20,
+        num_envs: int = 1,
+        reconfiguration_freq: int | None = None,
+        **kwargs,
+    ):
+        if not object_ids or not object_scales:
+            raise ValueError("TactileGraspStability-v1: object_ids and object_scales must be non-empty lists")
+        if any(s <= 0 for s in object_scales):
+            raise ValueError(
+                f"TactileGraspStability-v1: object_scales must be > 0, got {list(object_scales)}"
+            )
+        if sim_freq % control_freq:
+            raise ValueError(f"sim_freq ({sim_freq}) must be a multiple of control_freq ({control_freq})")
+        self.object_ids = [str(i) for i in object_ids]
+        self.object_scales = [float(s) for s in object_scales]
+        self.mesh_source = mesh_source
+        self.ycb_root = ycb_root
+        self.tactile_kwargs = dict(tactile or {})
+        self.side_camera_size = int(side_camera_size)
+        self.overhead_camera_size = int(overhead_camera_size)
+        self.workspace = float(workspace)
+        self.object_friction = None if object_friction is None else float(object_friction)
+        self.settle_time = float(settle_time)
+        self.success_ratio = float(success_ratio)
+        self.min_lift = float(min_lift)
+        self._freqs = (int(sim_freq), int(control_freq))
+        super().__init__(
+            *args,
+            robot_uids=robot_uids,
+            num_envs=num_envs,
+            reconfiguration_freq=0 if reconfiguration_freq is None else reconfiguration_freq,
+            **kwargs,
+        )
+
+    # ---------------------------------------------------------------------------------------------------------------
+    @property
+    def _default_sim_config(self):
+        # a coarse 100 Hz physics step stays stable for a 2 N grip and keeps an attempt cheap on the CPU
+        return SimConfig(sim_freq=self._freqs[0], control_freq=self._freqs[1])
+
+    @property
+    def _default_sensor_configs(self):
+        s = self.side_camera_size
+        # side view as in the paper's Fig. 1: gripper, object and the lift all in frame
+        side = sapien_utils.look_at(eye=[0.05, 0.55, 0.32], target=[0.0, 0.0, 0.1])
+        o = self.overhead_camera_size
+        # straight down from 0.65 m; the default shader's float Position texture gives depth in metres
+        overhead = sapien.Pose(p=[0.0, 0.0, 0.65], q=[0.7071068, 0.0, 0.7071068, 0.0])
+        return [
+            CameraConfig(keys.SIDE_CAMERA, side, s, s, np.deg2rad(55), 0.01, 3.0, shader_pack="default"),
+            CameraConfig(
+                keys.OVERHEAD_CAMERA, overhead, o, o, np.deg2rad(45), 0.05, 2.0, shader_pack="default"
+            ),
+        ]
+
+    @property
+    def _default_human_render_camera_configs(self):
+        pose = sapien_utils.look_at([0.5, 0.6, 0.5], [0.0, 0.0, 0.1])
+        return CameraConfig("render_camera", pose, 512, 512, 1, 0.01, 10, shader_pack="default")
+
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, sapien.Pose(p=ROBOT_BASE))
+
+    def _load_scene(self, options: dict):
+        self.table_scene = TableSceneBuilder(env=self, robot_init_qpos_noise=0.0)
+        self.table_scene.build()
+        b = self.num_envs
+        self.sub_object_ids = [self.object_ids[i % len(self.object_ids)] for i in range(b)]
+        self.sub_scales = [self.object_scales[i % len(self.object_scales)] for i in range(b)]
+        built = scene_parts.build_objects(
+            self.scene,
+            self.sub_object_ids,
+            self.sub_scales,
+            self.mesh_source,
+            self.ycb_root,
+            self.object_friction,
+        )
+        self.obj = built.actor
+        self.sub_mesh_sources = built.mesh_sources
+        self.object_rest_z = torch.tensor(built.rest_heights, dtype=torch.float32, device=self.device)
+        self.object_masses = torch.tensor(built.masses, dtype=torch.float32, device=self.device)
+        self.tactile = scene_parts.make_tactile_sensor(
+            self.scene, self.agent, self.tactile_kwargs, built.meshes
+        )
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        with torch.device(self.device):
+            b = len(env_idx)
+            self.table_scene.initialize(env_idx)  # skips robots it does not know: reset ours below
+            qpos = torch.tensor(READY_QPOS, dtype=torch.float32).repeat(b, 1)
+            self.agent.reset(qpos)
+            self.agent.robot.set_root_pose(Pose.create_from_pq(torch.tensor(ROBOT_BASE).repeat(b, 1)))
+            robot = self.agent.robot
+            robot.set_joint_drive_targets(robot.get_qpos()[env_idx], joints=robot.get_active_joints())
+            # per-sub-scene generators: sub-scene i's placement depends only on its own seed
+            rng = self._batched_episode_rng[env_idx.cpu().numpy()]
+            xy = torch.from_numpy(np.asarray(rng.uniform(-self.workspace, self.workspace, size=2))).float()
+            yaw = torch.from_numpy(np.asarray(rng.uniform(0.0, 2 * np.pi))).float().reshape(b)
+            xyz = torch.cat([xy.reshape(b, 2), self.object_rest_z[env_idx, None]], dim=1)
+            q = torch.stack([torch.cos(yaw / 2), 0 * yaw, 0 * yaw, torch.sin(yaw / 2)], dim=1)
+            self.obj.set_pose(Pose.create_from_pq(xyz, q))
+            self.obj.set_linear_velocity(torch.zeros(b, 3))
+            self.obj.set_angular_velocity(torch.zeros(b, 3))
+            self._settle()
+            if not hasattr(self, "_init_obj_pose"):
+                self._init_obj_pose = self.obj.pose.raw_pose.clone()
+                self._lift_start = torch.full((self.num_envs, 2), float("nan"))
+            self._init_obj_pose[env_idx] = self.obj.pose.raw_pose[env_idx].clone()
+            self._lift_start[env_idx] = float("nan")
+
+    def _settle(self):
+        """Let the object come to rest on the table before anything looks at it (robot held at its targets)."""
+        n = int(round(self.settle_time * self.sim_freq))
+        if n <= 0:
+            return
+        if self.gpu_sim_enabled:
+            self.scene._gpu_apply_all()
+        for _ in range(n):
+            self.scene.step()
+        if self.gpu_sim_enabled:
+            self.scene._gpu_fetch_all()
+
+    # ---------------------------------------------------------------------------------------------------------------
+    def pad_forces(self) -> torch.Tensor:
+        """[B,2] newtons, normal force from the object on the (left, right) pad."""
+        return scene_parts.pad_forces(self.scene, self.agent, self.obj)
+
+    def gripper_width(self) -> torch.Tensor:
+        """[B] metres between the fingers."""
+        return scene_parts.gripper_width(self.agent)
+
+    def mark_lift_start(self):
+        """Remember object and TCP heights now; `evaluate()["success"]` measures the rise from here."""
+        self._lift_start = torch.stack([self.obj.pose.p[:, 2], self.agent.tcp.pose.p[:, 2]], dim=1).clone()
+
+    def evaluate(self) -> dict:
+        obj_p = self.obj.pose.p
+        obj_rise = obj_p[:, 2] - self._lift_start[:, 0]
+        grip_rise = self.agent.tcp.pose.p[:, 2] - self._lift_start[:, 1]
+        lifted = grip_rise >= self.min_lift  # False while NaN (lift not started)
+        success = lifted & (obj_rise >= self.success_ratio * grip_rise)
+        init = self._init_obj_pose
+        shift = torch.linalg.norm(obj_p[:, :2] - init[:, :2], dim=1)
+        # tilt = angle between the object's current and initial z axes (|q0 . q| ignores yaw only approximately,
+        # so compare the rotated z axes directly)
+        z_now = scene_parts.quat_z_axis(self.obj.pose.q)
+        z_init = scene_parts.quat_z_axis(init[:, 3:])
+        tilt = torch.arccos(torch.clamp((z_now * z_init).sum(1), -1.0, 1.0))
+        state = torch.cat([obj_p, self.agent.robot.get_qpos()], dim=1)
+        return dict(
+            success=success,
+            obj_rise=obj_rise,
+            grip_rise=grip_rise,
+            obj_shift=shift,
+            obj_tilt=tilt,
+            unstable=~torch.isfinite(state).all(dim=1) | (obj_p.abs() > 5.0).any(dim=1),
+        )
+
+    def _get_obs_extra(self, info: dict):
+        obs = dict(tcp_pose=self.agent.tcp.pose.raw_pose, **{keys.PAD_FORCES: self.pad_forces()})
+        if self.obs_mode_struct.state:
+            obs.update(obj_pose=self.obj.pose.raw_pose, gripper_width=self.gripper_width())
+        return obs
+
+    # ---------------------------------------------------------------------------------------------------------------
+    def _get_obs_sensor_data(self, apply_texture_transforms: bool = True) -> dict:
+        data = self.capture_sample()
+        data.pop(keys.PAD_FORCES)
+        data[keys.OVERHEAD_CAMERA] = self.capture_overhead_depth()
+        return data
+
+    def _render_cameras(self, names: list[str], textures: list[str]) -> dict[str, list[torch.Tensor]]:
+        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
+        out = {}
+        for n in names:
+            self.scene.sensors[n].capture()
+        for n in names:
+            out[n] = self.scene.sensors[n].camera.get_picture(textures)
+        return out
+
+    def capture_overhead_depth(self) -> dict[str, torch.Tensor]:
+        """{DEPTH: [B,H,W] float32 metres along the optical axis (0 = nothing hit)} of the overhead camera."""
+        (pos,) = self._render_cameras([keys.OVERHEAD_CAMERA], ["Position"])[keys.OVERHEAD_CAMERA]
+        return {keys.DEPTH: -pos[..., 2].float()}
+
+    def overhead_camera_params(self) -> dict[str, torch.Tensor]:
+        """{"intrinsic": [B,3,3], "cam2world": [B,4,4] OpenCV convention (x right, y down, z forward)}."""
+        p = self.scene.sensors[keys.OVERHEAD_CAMERA].get_params()
+        ext = p["extrinsic_cv"]
+        world2cam = torch.eye(4, device=ext.device).repeat(ext.shape[0], 1, 1)
+        world2cam[:, :3, :] = ext
+        return dict(intrinsic=p["intrinsic_cv"], cam2world=torch.linalg.inv(world2cam))
+
+    def capture_sample(self) -> dict[str, Any]:
+        """Render the side camera and both tactile pads now (the only render of an attempt besides planning).
+
+        Returns {SIDE_CAMERA: {RGB: [B,H,W,3] uint8, DEPTH: [B,H,W] float32 m}, TACTILE_LEFT/RIGHT: {RGB, DEFORMATION},
+        PAD_FORCES: [B,2] N}.
+        """
+        rgb, pos = self._render_cameras([keys.SIDE_CAMERA], ["Color", "Position"])[keys.SIDE_CAMERA]
+        forces = self.pad_forces()
+        out = {
+            keys.SIDE_CAMERA: {
+                keys.RGB: (rgb[..., :3].clamp(0, 1) * 255).to(torch.uint8),
+                keys.DEPTH: -pos[..., 2].float(),
+            },
+            keys.PAD_FORCES: forces,
+        }
+        out.update(self.tactile.capture(forces, self.obj))
+        return out

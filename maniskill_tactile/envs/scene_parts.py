@@ -1,0 +1,179 @@
+"""Scene glue for the grasp task: objects per sub-scene, the tactile sensor, pad forces.
+
+Objects come from `maniskill_tactile.objects` (catalog ids). Ids of the form ``box:LxWxH@M`` / ``cylinder:DxH@M``
+(millimetres, kilograms; sizes times the scale, mass as given) build primitives here, for tests and calibration:
+a box of known size, mass and yaw is the analytic reference a grasp controller can be checked against.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from dataclasses import dataclass
+
+import numpy as np
+import sapien
+import sapien.physx as physx
+import torch
+import trimesh
+from mani_skill.utils.structs.actor import Actor
+
+from maniskill_tactile import keys
+
+log = logging.getLogger(__name__)
+
+_PRIMITIVE = re.compile(r"^(box|cylinder):([0-9.x]+)@([0-9.]+)$")
+
+
+@dataclass
+class BuiltObjects:
+    actor: Actor  # merged over sub-scenes
+    meshes: list[trimesh.Trimesh]  # collision-ish mesh per sub-scene, actor frame
+    rest_heights: list[float]  # z of the actor origin when resting on the table (table top z = 0)
+    masses: list[float]
+    mesh_sources: list[str]  # keys.MESH_SOURCE value per sub-scene
+
+
+def parse_primitive(object_id: str) -> tuple[str, list[float], float] | None:
+    """("box", [l, w, h] m, mass kg) | ("cylinder", [d, h] m, mass) for primitive ids, None for catalog ids."""
+    m = _PRIMITIVE.match(object_id)
+    if m is None:
+        return None
+    kind, dims, mass = m.group(1), [float(v) / 1000.0 for v in m.group(2).split("x")], float(m.group(3))
+    if (kind == "box" and len(dims) != 3) or (kind == "cylinder" and len(dims) != 2) or min(dims) <= 0:
+        raise ValueError(f"object id {object_id!r}: expected box:LxWxH@kg or cylinder:DxH@kg (mm)")
+    return kind, dims, mass
+
+
+def _primitive_mesh(kind: str, dims: list[float], scale: float) -> trimesh.Trimesh:
+    if kind == "box":
+        return trimesh.creation.box(extents=np.array(dims) * scale)
+    return trimesh.creation.cylinder(radius=dims[0] * scale / 2, height=dims[1] * scale, sections=48)
+
+
+PRIMITIVE_FRICTION = 0.6  # the catalog's default surface friction
+
+
+def _material(friction: float) -> physx.PhysxMaterial:
+    return physx.PhysxMaterial(static_friction=friction, dynamic_friction=friction, restitution=0.0)
+
+
+def build_objects(scene, object_ids, scales, mesh_source, ycb_root, friction: float | None) -> BuiltObjects:
+    """One dynamic object per sub-scene (sub-scene i: object_ids[i], scales[i]), merged into one Actor.
+
+    ``friction`` None keeps each object's own (catalog) friction; a number overrides it for every object.
+    """
+    if all(parse_primitive(i) is not None for i in object_ids):
+        return _build_primitives(scene, object_ids, scales, _material(friction or PRIMITIVE_FRICTION))
+    if any(parse_primitive(i) is not None for i in object_ids):
+        raise ValueError("object_ids: mix of primitive and catalog ids in one env is not supported")
+    from maniskill_tactile import objects  # the catalog (objects engineer)
+
+    actor = objects.build_objects_per_subscene(
+        scene, list(object_ids), list(scales), source=mesh_source, ycb_root=ycb_root
+    )
+    if friction is not None:
+        material = _material(friction)
+        for sub in actor._objs:
+            for shape in sub.find_component_by_type(physx.PhysxRigidDynamicComponent).get_collision_shapes():
+                shape.set_physical_material(material)
+    meshes = [objects.object_mesh(i, s, mesh_source) for i, s in zip(object_ids, scales, strict=True)]
+    rest = [float(objects.rest_height(i, s)) for i, s in zip(object_ids, scales, strict=True)]
+    masses = [float(objects.get_spec(i).mass_kg) for i in object_ids]
+    resolve = getattr(objects, "resolve_mesh_source", None)
+    sources = [resolve(i, mesh_source, ycb_root) if resolve else mesh_source for i in object_ids]
+    return BuiltObjects(actor, meshes, rest, masses, sources)
+
+
+def _build_primitives(scene, object_ids, scales, material) -> BuiltObjects:
+    subs, meshes, rest, masses = [], [], [], []
+    for i, (oid, s) in enumerate(zip(object_ids, scales, strict=True)):
+        kind, dims, mass = parse_primitive(oid)
+        mesh = _primitive_mesh(kind, dims, s)
+        density = mass / mesh.volume  # uniform solid of exactly the requested mass
+        b = scene.create_actor_builder()
+        if kind == "box":
+            half = [d * s / 2 for d in dims]
+            b.add_box_collision(half_size=half, material=material, density=density)
+            b.add_box_visual(
+                half_size=half, material=sapien.render.RenderMaterial(base_color=[0.8, 0.3, 0.2, 1])
+            )
+            rest.append(half[2])
+        else:
+            r, h = dims[0] * s / 2, dims[1] * s / 2
+            # SAPIEN cylinders run along x: turn them upright
+            up = sapien.Pose(q=[0.7071068, 0, 0.7071068, 0])
+            b.add_cylinder_collision(pose=up, radius=r, half_length=h, material=material, density=density)
+            b.add_cylinder_visual(
+                pose=up,
+                radius=r,
+                half_length=h,
+                material=sapien.render.RenderMaterial(base_color=[0.2, 0.4, 0.8, 1]),
+            )
+            rest.append(h)
+        b.initial_pose = sapien.Pose(p=[0.0, 0.0, rest[-1]])
+        b.set_scene_idxs([i])
+        actor = b.build(name=f"object-{i}")
+        subs.append(actor)
+        meshes.append(mesh)
+        masses.append(mass)
+    for a in subs:
+        scene.remove_from_state_dict_registry(a)
+    merged = Actor.merge(subs, name="grasp_object")
+    scene.add_to_state_dict_registry(merged)
+    return BuiltObjects(merged, meshes, rest, masses, ["proxy"] * len(subs))
+
+
+# --------------------------------------------------------------------------------------------------------------
+def make_tactile_sensor(scene, agent, tactile_kwargs: dict, meshes: list[trimesh.Trimesh]):
+    """The DIGIT sensor pair (tactile engineer's `TactileSensor`), or a zero stand-in while that code is absent."""
+    try:
+        from maniskill_tactile.tactile.config import TactileSensorConfig
+        from maniskill_tactile.tactile.sensor import TactileSensor
+    except ImportError:
+        TactileSensor = None
+    if TactileSensor is None or not hasattr(agent, "pad_links"):
+        # e.g. the stock "panda" robot (no gel pads) used for controller work
+        log.warning(
+            "no tactile sensor for robot %s: tactile images are zeros (stand-in)", type(agent).__name__
+        )
+        return _ZeroTactile(scene.num_envs, tactile_kwargs)
+    sensor = TactileSensor(scene, agent, TactileSensorConfig(**tactile_kwargs))
+    if hasattr(sensor, "set_object_meshes"):
+        sensor.set_object_meshes(meshes)
+    return sensor
+
+
+class _ZeroTactile:
+    def __init__(self, b: int, kw: dict):
+        self.b, self.h, self.w = b, int(kw.get("height", 160)), int(kw.get("width", 120))
+
+    def capture(self, forces, actor):
+        z = {
+            keys.RGB: torch.zeros(self.b, self.h, self.w, 3, dtype=torch.uint8),
+            keys.DEFORMATION: torch.zeros(self.b, self.h, self.w),
+        }
+        return {keys.TACTILE_LEFT: dict(z), keys.TACTILE_RIGHT: dict(z)}
+
+
+def pad_forces(scene, agent, actor: Actor) -> torch.Tensor:
+    """[B,2] N from the object on (left, right) pad; the agent's own method when it has one."""
+    if hasattr(agent, "pad_forces"):
+        return agent.pad_forces(actor)
+    # stock panda: the pads are the finger links' contact boxes
+    left = scene.get_pairwise_contact_forces(agent.finger1_link, actor)
+    right = scene.get_pairwise_contact_forces(agent.finger2_link, actor)
+    return torch.stack([torch.linalg.norm(left, dim=1), torch.linalg.norm(right, dim=1)], dim=1)
+
+
+def gripper_width(agent) -> torch.Tensor:
+    """[B] m between the fingers."""
+    if hasattr(agent, "gripper_width"):
+        return agent.gripper_width()
+    return agent.robot.get_qpos()[:, -2:].sum(dim=1)
+
+
+def quat_z_axis(q: torch.Tensor) -> torch.Tensor:
+    """[B,3] the body z axis in world for wxyz quaternions [B,4]."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], dim=-1)

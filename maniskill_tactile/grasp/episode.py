@@ -1,0 +1,319 @@
+"""The scripted grasp episode over a batched `TactileGraspStability-v1` env (Chumbley et al. 2022 protocol).
+
+plan from overhead depth -> put the open hand above the grasp -> descend -> close at constant speed until each pad
+feels >= `force_threshold` N from the object (or the gripper is shut, or a timeout) -> hold at `hold_force` ->
+record one sample (the only render of the attempt besides planning) -> lift vertically at a fixed speed for a fixed
+time -> label from `env.evaluate()["success"]`.
+
+Every phase is one loop over control steps on [B] tensors: sub-scenes finish their close independently through
+masks, never a Python loop over sub-scenes.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from mani_skill.agents.controllers.utils.kinematics import Kinematics
+from mani_skill.utils.geometry.rotation_conversions import matrix_to_quaternion
+from mani_skill.utils.structs.pose import Pose
+
+from maniskill_tactile import keys
+from maniskill_tactile.grasp.planner import Grasp, GraspPerturbation, GraspPlanner
+
+log = logging.getLogger(__name__)
+
+PHASES = ("reset", "plan", "approach", "close", "sense", "lift")
+
+
+@dataclass
+class EpisodeConfig:
+    """Controller parameters (defaults documented in docs/task.md)."""
+
+    pregrasp_height: float = 0.04  # the open hand starts this far above the grasp, m
+    descend_speed: float = 0.2  # m/s
+    preshape_margin: float = 0.015  # the hand opens to the planned width plus this (capped at fully open), m
+    close_speed: float = 0.04  # m/s of gripper width (each finger half of it), constant until contact
+    force_threshold: float = 2.0  # N on each pad from the object ends the close (the paper's 2 N)
+    hold_force: float = 2.5  # N per pad the position hold squeezes with after the close
+    close_timeout: float = 2.0  # s
+    hold_time: float = 0.1  # s between the end of the close and the capture (forces settle)
+    lift_height: float = 0.18  # m (TACTO: 60 x 3 mm)
+    lift_speed: float = 0.3  # m/s
+    post_lift_time: float = 0.1  # s held at the top before the label is read
+    touch_force: float = 0.2  # N: below this on both pads the grasp "missed"
+    deform_threshold: float = 1e-4  # m: a tactile pixel counts as deformed beyond this (0.1 mm)
+    min_deformed_pixels: int = 100  # per pad
+    disturb_shift: float = 0.01  # m of object xy motion before the close = disturbed
+    disturb_tilt: float = 0.2  # rad of object tilt before the close = disturbed
+
+
+@dataclass
+class EpisodeResult:
+    """One attempt per sub-scene, batched over num_envs."""
+
+    sample: dict[str, np.ndarray]  # dataset keys (keys.py) -> [B, ...]
+    label: np.ndarray  # [B] bool, evaluate()["success"] after the lift
+    reject_reason: list[str]  # "" = kept, else one of keys.REJECT_*
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per phase (PHASES)
+
+
+# ------------------------------------------------------------------------------------------------ commands
+def topdown_pose(center: torch.Tensor, yaw: torch.Tensor) -> Pose:
+    """World TCP pose: approach (TCP z) straight down, closing (TCP y) along yaw."""
+    c, s, z = torch.cos(yaw), torch.sin(yaw), torch.zeros_like(yaw)
+    y_axis = torch.stack([c, s, z], dim=1)
+    z_axis = torch.stack([z, z, -torch.ones_like(yaw)], dim=1)
+    x_axis = torch.linalg.cross(y_axis, z_axis)
+    rot = torch.stack([x_axis, y_axis, z_axis], dim=2)
+    return Pose.create_from_pq(center, matrix_to_quaternion(rot))
+
+
+class _Commander:
+    """`pd_joint_pos` actions from TCP poses: IK only at a few waypoints, joint-space interpolation between them.
+
+    Solving IK on every control step (what `pd_ee_pose` does) cost more than the physics on a CPU; vertical
+    segments of a few centimetres stay straight to well under a millimetre when interpolated in joint space.
+    """
+
+    def __init__(self, env):
+        if env.control_mode != "pd_joint_pos":
+            raise ValueError(
+                f"run_grasp_episode needs control_mode='pd_joint_pos', the env has {env.control_mode!r}"
+            )
+        self.env = env
+        agent = env.agent
+        arm = agent.controller.controllers["arm"]
+        self.arm_idx = arm.active_joint_indices
+        self.kin = Kinematics(agent.urdf_path, agent.ee_link_name, agent.robot, self.arm_idx)
+        grip = agent.controller.controllers["gripper"]
+        self.g_lo, self.g_hi, self.g_norm = (
+            float(grip.config.lower),
+            float(grip.config.upper),
+            grip.config.normalize_action,
+        )
+        # the finger drive is a spring: force ~= stiffness x (position - target)
+        self.g_stiffness = float(np.max(grip.config.stiffness))
+
+    def ik(self, pose: Pose, q0: torch.Tensor) -> torch.Tensor | None:
+        """[B,7] arm joints reaching world TCP `pose`, seeded from full qpos `q0`; None if IK fails."""
+        base = self.env.agent.robot.pose.inv() * pose
+        q = q0.clone()
+        for _ in range(
+            1 if not self.kin.use_gpu_ik else 30
+        ):  # GPU IK is one Levenberg-Marquardt step per call
+            arm_q = self.kin.compute_ik(base, q)
+            if arm_q is None:
+                return None
+            q[:, self.arm_idx] = arm_q
+        return q[:, self.arm_idx]
+
+    def line(
+        self,
+        start: torch.Tensor,
+        end: torch.Tensor,
+        yaw: torch.Tensor,
+        q0: torch.Tensor,
+        n_steps: int,
+        seg: float = 0.03,
+    ) -> list[torch.Tensor] | None:
+        """Arm joint targets for n_steps control steps moving the TCP straight from start to end ([B,3] world)."""
+        length = float(torch.linalg.norm(end - start, dim=1).max())
+        n_seg = max(1, int(np.ceil(length / seg)))
+        knots = [q0[:, self.arm_idx]]
+        q = q0.clone()
+        for k in range(1, n_seg + 1):
+            arm_q = self.ik(topdown_pose(start + (end - start) * (k / n_seg), yaw), q)
+            if arm_q is None:
+                return None
+            knots.append(arm_q)
+            q[:, self.arm_idx] = arm_q
+        out = []
+        for i in range(1, n_steps + 1):
+            f = i / n_steps * n_seg
+            k = min(int(f), n_seg - 1)
+            out.append(knots[k] + (knots[k + 1] - knots[k]) * (f - k))
+        return out
+
+    def action(self, arm_q: torch.Tensor, width: torch.Tensor) -> torch.Tensor:
+        q = (width / 2).clamp(self.g_lo, self.g_hi)
+        g = 2 * (q - self.g_lo) / (self.g_hi - self.g_lo) - 1 if self.g_norm else q
+        return torch.cat([arm_q, g[:, None]], dim=1)
+
+    def teleport(self, pose: Pose, width: torch.Tensor) -> bool:
+        """Put the arm at `pose` by IK without simulating the way there (collision-free above the object)."""
+        robot = self.env.agent.robot
+        q = robot.get_qpos().clone()
+        arm_q = self.ik(pose, q)
+        if arm_q is None:
+            return False
+        q[:, self.arm_idx] = arm_q
+        q[:, -2:] = (width / 2)[:, None].clamp(self.g_lo, self.g_hi)
+        robot.set_qpos(q)
+        robot.set_qvel(torch.zeros_like(q))
+        if not self.env.gpu_sim_enabled:
+            robot.set_joint_drive_targets(q, joints=robot.get_active_joints())
+        self.env.agent.controller.reset()
+        return True
+
+
+# ------------------------------------------------------------------------------------------------ episode
+def run_grasp_episode(
+    env,
+    seeds: list[int],
+    planner: GraspPlanner,
+    perturbation: GraspPerturbation | None = None,
+    config: EpisodeConfig | None = None,
+) -> EpisodeResult:
+    """One grasp attempt in each of the env's sub-scenes; `seeds[i]` reproduces sub-scene i's attempt."""
+    cfg = config or EpisodeConfig()
+    base = env.unwrapped
+    b = base.num_envs
+    if len(seeds) != b:
+        raise ValueError(f"run_grasp_episode: need one seed per sub-scene ({b}), got {len(seeds)}")
+    timings = dict.fromkeys(PHASES, 0.0)
+    dt = base.control_timestep
+    unstable = torch.zeros(b, dtype=torch.bool, device=base.device)
+
+    def step(action):
+        nonlocal unstable
+        info = base.step(action)[-1]
+        unstable = unstable | info["unstable"]
+
+    t = time.perf_counter()
+    base.reset(seed=[int(s) for s in seeds])
+    cmd = _Commander(base)
+    timings["reset"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    depth = base.capture_overhead_depth()[keys.DEPTH]
+    cam = base.overhead_camera_params()
+    grasp = planner.plan(depth, cam["intrinsic"], cam["cam2world"])
+    if perturbation is not None:
+        grasp = perturbation.apply(grasp, seeds)
+    timings["plan"] = time.perf_counter() - t
+
+    # --- approach: IK-placed above the grasp, then a simulated straight descent (the part that can hit things)
+    t = time.perf_counter()
+    # pre-shape the hand to the planned opening plus a margin: the constant-speed close then starts near contact
+    open_w = (grasp.width + cfg.preshape_margin).clamp(max=cmd.g_hi * 2)
+    above = grasp.center + torch.tensor([0.0, 0.0, cfg.pregrasp_height], device=base.device)
+    if not cmd.teleport(topdown_pose(above, grasp.yaw), open_w):
+        log.warning("IK found no pre-grasp pose for seeds %s", seeds)
+        unstable[:] = True
+    grasp_q = None
+    n_desc = max(1, int(np.ceil(cfg.pregrasp_height / (cfg.descend_speed * dt))))
+    path = cmd.line(above, grasp.center, grasp.yaw, base.agent.robot.get_qpos(), n_desc)
+    if path is None:
+        log.warning("IK found no descent for seeds %s", seeds)
+        unstable[:] = True
+        path = [base.agent.robot.get_qpos()[:, cmd.arm_idx]] * n_desc
+    for arm_q in path + path[-1:] * 2:  # +2 steps for the arm to arrive
+        step(cmd.action(arm_q, open_w))
+    grasp_q = path[-1]
+    info = base.evaluate()
+    disturbed = (info["obj_shift"] > cfg.disturb_shift) | (info["obj_tilt"] > cfg.disturb_tilt)
+    timings["approach"] = time.perf_counter() - t
+
+    # --- close at constant speed; each sub-scene latches into a position hold when both pads reach the threshold
+    t = time.perf_counter()
+    target = open_w.clone()
+    holding = torch.zeros(b, dtype=torch.bool, device=base.device)
+    hold_w = torch.zeros(b, device=base.device)
+    squeeze = (
+        2 * cfg.hold_force / cmd.g_stiffness
+    )  # width below contact that presses each pad with hold_force
+    for _ in range(int(np.ceil(cfg.close_timeout / dt))):
+        forces = base.pad_forces()
+        done = (forces >= cfg.force_threshold).all(1) | (target <= 2 * cmd.g_lo)
+        latch = done & ~holding
+        hold_w = torch.where(latch, base.gripper_width() - squeeze, hold_w)
+        holding = holding | done
+        if holding.all():
+            break
+        target = torch.where(holding, hold_w, target - cfg.close_speed * dt)
+        step(cmd.action(grasp_q, target))
+    # timed-out sub-scenes hold where they are
+    hold_w = torch.where(holding, hold_w, base.gripper_width() - squeeze)
+    timings["close"] = time.perf_counter() - t
+
+    # --- sense: let the hold settle, then the one capture of the attempt
+    t = time.perf_counter()
+    for _ in range(max(1, int(round(cfg.hold_time / dt)))):
+        step(cmd.action(grasp_q, hold_w))
+    data = base.capture_sample()
+    width = base.gripper_width()
+    obj_pose = base.obj.pose.raw_pose.clone()
+    timings["sense"] = time.perf_counter() - t
+
+    # --- lift straight up at fixed speed for a fixed time; the label is evaluate()'s
+    t = time.perf_counter()
+    base.mark_lift_start()
+    n_lift = max(1, int(round(cfg.lift_height / (cfg.lift_speed * dt))))
+    top = grasp.center + torch.tensor([0.0, 0.0, cfg.lift_height], device=base.device)
+    q_now = base.agent.robot.get_qpos().clone()
+    q_now[:, cmd.arm_idx] = grasp_q  # plan from the commanded pose, not the (contact-sagged) measured one
+    path = cmd.line(grasp.center, top, grasp.yaw, q_now, n_lift)
+    if path is None:
+        log.warning("IK found no lift for seeds %s", seeds)
+        unstable[:] = True
+        path = [grasp_q] * n_lift
+    for arm_q in path + path[-1:] * int(round(cfg.post_lift_time / dt)):
+        step(cmd.action(arm_q, hold_w))
+    info = base.evaluate()
+    label = info["success"] & ~unstable
+    timings["lift"] = time.perf_counter() - t
+
+    reasons = _reject_reasons(cfg, data, unstable, disturbed)
+    sample = _sample(base, seeds, data, grasp, width, obj_pose, label)
+    return EpisodeResult(
+        sample=sample, label=label.cpu().numpy().astype(bool), reject_reason=reasons, timings=timings
+    )
+
+
+def _reject_reasons(cfg: EpisodeConfig, data: dict, unstable, disturbed) -> list[str]:
+    """The paper's validity rule, one reason per rejected attempt, checked in this order."""
+    forces = data[keys.PAD_FORCES]
+    deformed = torch.stack(
+        [(data[s][keys.DEFORMATION] > cfg.deform_threshold).flatten(1).sum(1) for s in keys.TACTILE_SENSORS],
+        dim=1,
+    )
+    checks = [
+        (keys.REJECT_UNSTABLE, unstable | ~torch.isfinite(forces).all(1)),
+        (keys.REJECT_DISTURBED, disturbed),
+        (keys.REJECT_MISSED, (forces < cfg.touch_force).all(1)),
+        (keys.REJECT_ONE_FINGER, (forces < cfg.force_threshold).any(1)),
+        (keys.REJECT_NO_TACTILE, (deformed < cfg.min_deformed_pixels).any(1)),
+    ]
+    reasons = [""] * forces.shape[0]
+    for name, bad in checks:
+        for i in torch.nonzero(bad.cpu()).flatten().tolist():
+            reasons[i] = reasons[i] or name
+    return reasons
+
+
+def _sample(base, seeds, data, grasp: Grasp, width, obj_pose, label) -> dict[str, np.ndarray]:
+    def np_(x):
+        return x.detach().cpu().numpy()
+
+    tl, tr = data[keys.TACTILE_LEFT], data[keys.TACTILE_RIGHT]
+    return {
+        keys.SIDE_RGB: np_(data[keys.SIDE_CAMERA][keys.RGB]),
+        keys.SIDE_DEPTH: np_(data[keys.SIDE_CAMERA][keys.DEPTH]).astype(np.float32),
+        keys.TACTILE_LEFT_RGB: np_(tl[keys.RGB]),
+        keys.TACTILE_RIGHT_RGB: np_(tr[keys.RGB]),
+        keys.TACTILE_LEFT_DEFORMATION: np_(tl[keys.DEFORMATION]).astype(np.float32),
+        keys.TACTILE_RIGHT_DEFORMATION: np_(tr[keys.DEFORMATION]).astype(np.float32),
+        keys.PAD_FORCE: np_(data[keys.PAD_FORCES]).astype(np.float32),
+        keys.GRIPPER_WIDTH: np_(width).astype(np.float32),
+        keys.GRASP: np_(grasp.as_array()).astype(np.float32),
+        keys.OBJECT_POSE: np_(obj_pose).astype(np.float32),
+        keys.OBJECT_ID: np.array(base.sub_object_ids, dtype=object),
+        keys.MESH_SOURCE: np.array(base.sub_mesh_sources, dtype=object),
+        keys.SCALE: np.array(base.sub_scales, dtype=np.float32),
+        keys.SEED: np.array(seeds, dtype=np.int64),
+        keys.LABEL: np_(label).astype(np.uint8),
+    }

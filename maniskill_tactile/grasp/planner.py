@@ -1,0 +1,147 @@
+"""Top-down grasp planning from an overhead depth image: the `GraspPlanner` interface, the analytic default, and
+seeded grasp perturbation.
+
+Conventions (all batched over B sub-scenes, torch, metres / radians, world frame with the table top at z = 0):
+- `depth` [B,H,W] distance along the camera's optical axis; 0 or non-finite = nothing seen.
+- `intrinsic` [B,3,3] OpenCV K; `cam2world` [B,4,4] OpenCV camera (x right, y down, z forward) to world.
+- A grasp's `yaw` is the world-frame angle of the *closing* direction (the line from one pad to the other),
+  in (-pi/2, pi/2]; the gripper approaches straight down.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Grasp:
+    """A batch of top-down grasps."""
+
+    center: torch.Tensor  # [B,3] world position the TCP goes to (z = grasp depth)
+    yaw: torch.Tensor  # [B] closing direction, radians
+    height: torch.Tensor  # [B] top of the object under the grasp, metres above the table
+    width: torch.Tensor  # [B] opening needed, metres
+    quality: torch.Tensor  # [B] in [0, 1]
+
+    def as_array(self) -> torch.Tensor:
+        """[B,6] x, y, z, yaw, width, quality (the dataset's `keys.GRASP` layout)."""
+        return torch.cat([self.center, self.yaw[:, None], self.width[:, None], self.quality[:, None]], dim=1)
+
+
+def wrap_yaw(yaw: torch.Tensor) -> torch.Tensor:
+    """A parallel grasp is symmetric under a half turn: map to (-pi/2, pi/2]."""
+    return -((-yaw + math.pi / 2) % math.pi - math.pi / 2)
+
+
+def deproject(depth: torch.Tensor, intrinsic: torch.Tensor, cam2world: torch.Tensor) -> torch.Tensor:
+    """[B,H,W,3] world points of every pixel (pixel centres at +0.5)."""
+    b, h, w = depth.shape
+    v, u = torch.meshgrid(
+        torch.arange(h, device=depth.device, dtype=depth.dtype) + 0.5,
+        torch.arange(w, device=depth.device, dtype=depth.dtype) + 0.5,
+        indexing="ij",
+    )
+    fx, fy = intrinsic[:, 0, 0, None, None], intrinsic[:, 1, 1, None, None]
+    cx, cy = intrinsic[:, 0, 2, None, None], intrinsic[:, 1, 2, None, None]
+    cam = torch.stack([(u - cx) * depth / fx, (v - cy) * depth / fy, depth], dim=-1)
+    return torch.einsum("bij,bhwj->bhwi", cam2world[:, :3, :3], cam) + cam2world[:, None, None, :3, 3]
+
+
+class GraspPlanner(abc.ABC):
+    """Plans one top-down grasp per sub-scene from the overhead depth image."""
+
+    @abc.abstractmethod
+    def plan(self, depth: torch.Tensor, intrinsic: torch.Tensor, cam2world: torch.Tensor) -> Grasp:
+        """depth [B,H,W] m, intrinsic [B,3,3], cam2world [B,4,4] (OpenCV) -> Grasp."""
+
+
+@dataclass
+class AnalyticPlanner(GraspPlanner):
+    """Segment what stands above the table, grasp across its narrow horizontal direction at its centroid.
+
+    The narrow direction is the minor principal axis of the segmented points' xy footprint; the width is the
+    footprint's extent along it. Quality = the share of the opening left free (0 if it does not fit), times the
+    footprint's elongation confidence (1 for a clear narrow axis, lower for round footprints where any yaw is as good).
+    """
+
+    max_opening: float = 0.08  # gripper opening between the pads, m
+    table_z: float = 0.0
+    min_height: float = 0.004  # points this far above the table are "object", m
+    grasp_depth: float = 0.02  # TCP this far below the object's top...
+    min_tcp_z: float = 0.02  # ...but never lower than this (fingertips clear the table), m
+    width_margin: float = 0.01  # opening planned beyond the measured width, m
+    stride: int = 2  # use every stride-th pixel: 2 mm-ish sampling is plenty for a footprint, and 4x cheaper
+
+    def plan(self, depth, intrinsic, cam2world) -> Grasp:
+        if self.stride > 1:
+            k = self.stride
+            depth = depth[:, ::k, ::k]
+            intrinsic = intrinsic.clone()
+            intrinsic[:, :2, :2] /= k
+            intrinsic[:, :2, 2] = (
+                intrinsic[:, :2, 2] + (k - 1) / 2
+            ) / k  # kept pixel i*k sits at i in the strided image
+        pts = deproject(depth, intrinsic, cam2world).flatten(1, 2)  # [B,N,3]
+        d = depth.flatten(1)
+        mask = torch.isfinite(d) & (d > 0) & (pts[..., 2] > self.table_z + self.min_height)
+        wgt = mask.to(pts.dtype)
+        n = wgt.sum(1).clamp(min=1.0)
+        xy = torch.nan_to_num(pts[..., :2])
+        mean = (xy * wgt[..., None]).sum(1) / n[:, None]
+        centred = (xy - mean[:, None]) * wgt[..., None]
+        cov = centred.transpose(1, 2) @ centred / n[:, None, None]
+        evals, evecs = torch.linalg.eigh(cov + 1e-12 * torch.eye(2, device=cov.device))  # ascending
+        minor = evecs[..., 0]  # [B,2] narrow direction
+        proj = ((xy - mean[:, None]) * minor[:, None]).sum(-1)
+        lo = torch.where(mask, proj, torch.full_like(proj, float("inf"))).amin(1)
+        hi = torch.where(mask, proj, torch.full_like(proj, -float("inf"))).amax(1)
+        # centre across the narrow axis on the footprint's middle, not the (view-biased) centroid
+        centre_xy = mean + minor * ((lo + hi) / 2)[:, None]
+        width = (hi - lo).clamp(min=0.0)
+        z = torch.nan_to_num(pts[..., 2], nan=-1.0)
+        top = torch.where(mask, z, torch.full_like(z, -1.0)).amax(1).clamp(min=self.table_z)
+        tcp_z = torch.maximum(top - self.grasp_depth, torch.full_like(top, self.table_z + self.min_tcp_z))
+        found = mask.any(1)
+        fit = ((self.max_opening - width) / self.max_opening).clamp(0.0, 1.0)
+        elongation = 1.0 - (evals[:, 0] / evals[:, 1].clamp(min=1e-12)).clamp(0.0, 1.0)
+        quality = torch.where(found, fit * (0.5 + 0.5 * elongation), torch.zeros_like(fit))
+        yaw = wrap_yaw(torch.atan2(minor[:, 1], minor[:, 0]))
+        opening = (width + self.width_margin).clamp(max=self.max_opening)
+        return Grasp(
+            center=torch.cat([centre_xy, tcp_z[:, None]], dim=1),
+            yaw=yaw,
+            height=top - self.table_z,
+            width=opening,
+            quality=quality,
+        )
+
+
+@dataclass
+class GraspPerturbation:
+    """Seeded Gaussian noise on a planned grasp, so a dataset holds successes and failures.
+
+    The draw for an attempt depends only on (`seed`, the attempt's seed): re-running a seed re-runs the attempt.
+    """
+
+    position_std: float = 0.01  # m, on x and y
+    yaw_std: float = 0.25  # rad
+    height_std: float = 0.005  # m, on the TCP z
+    seed: int = 0
+    min_tcp_z: float = field(default=0.02)
+
+    def apply(self, grasp: Grasp, attempt_seeds: list[int]) -> Grasp:
+        noise = np.stack(
+            [np.random.default_rng([self.seed, int(s)]).standard_normal(4) for s in attempt_seeds]
+        )
+        noise = torch.as_tensor(noise, dtype=grasp.center.dtype, device=grasp.center.device)
+        center = grasp.center.clone()
+        center[:, :2] += self.position_std * noise[:, :2]
+        center[:, 2] = (center[:, 2] + self.height_std * noise[:, 3]).clamp(min=self.min_tcp_z)
+        return Grasp(
+            center, wrap_yaw(grasp.yaw + self.yaw_std * noise[:, 2]), grasp.height, grasp.width, grasp.quality
+        )
