@@ -43,11 +43,15 @@ attempt:
   mesh_source: ${objects.source}
   ycb_root: ${objects.ycb_root}
   env:                  # extra gym.make kwargs
+    obs_mode: none      # the episode renders its cameras itself, once per attempt
+    control_mode: pd_ee_pose
     side_camera_size: 224
   planner:
     _target_: maniskill_tactile.grasp.planner.AnalyticPlanner
-  perturbation: null    # e.g. {_target_: maniskill_tactile.grasp.planner.GraspPerturbation}
+  perturbation:         # seeded grasp noise, so objects give failures as well as successes (null = none)
+    _target_: maniskill_tactile.grasp.planner.GraspPerturbation
   episode_fn: maniskill_tactile.grasp.episode:run_grasp_episode
+  episode_config: null  # e.g. {_target_: maniskill_tactile.grasp.episode.EpisodeConfig, force_threshold: 2.0}
   fake:                 # FakeEnv fields for backend=fake
     image_size: 16
     tactile_size: [12, 10]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 import shutil
 import signal
 import subprocess
@@ -227,8 +228,17 @@ def test_resume_after_kill_gives_identical_index(conf_dir, tmp_path):
     assert not (out / "index.csv").exists()  # it really died mid-run
     done = subprocess.run(cmd[:-1], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert (out / "index.csv").read_text() == (reference / "index.csv").read_text()
+    assert (out / "index.csv").read_text() == (tiny_dataset / "index.csv").read_text()
     assert (out / "rejected.csv").read_text() == (reference / "rejected.csv").read_text()
+
+
+def test_viewer_writes_a_grid_with_one_row_per_shown_sample(tiny_dataset, tmp_path):
+    from maniskill_tactile.collect.viewer import pick_rows, render_grid
+
+    rows = pick_rows(read_index(tiny_dataset), 2)
+    assert len(rows) == 4 and {r["object_id"] for r in rows} == set(OBJECTS)
+    png = render_grid(tiny_dataset, per_object=2, out=tmp_path / "grid.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_bad_user_input_is_reported(conf_dir, tmp_path):
@@ -238,3 +248,55 @@ def test_bad_user_input_is_reported(conf_dir, tmp_path):
         collect(tiny_cfg(conf_dir, tmp_path, "selection.enabled=false"))
     with pytest.raises(ValueError, match="no selection decision"):
         collect(tiny_cfg(conf_dir, tmp_path / "empty", "stage=merge"))
+
+
+# --- scale-out (slow: spawned workers, Hydra multirun) and the real simulator ---------------------------------
+def _cli(module: str, conf_dir, *args: str, multirun: bool = False) -> subprocess.CompletedProcess:
+    flags = ["-m"] if multirun else []
+    cmd = [
+        sys.executable,
+        "-m",
+        module,
+        *flags,
+        f"hydra.searchpath=[file://{conf_dir}]",
+        "objects=tiny",
+        *args,
+    ]
+    done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done
+
+
+@pytest.mark.slow
+def test_two_worker_processes_give_the_same_index(conf_dir, tiny_dataset, tmp_path):
+    out = tmp_path / "w2"
+    collect(tiny_cfg(conf_dir, out, "workers=2"), command="pytest")
+    assert (out / "index.csv").read_text() == (tiny_dataset / "index.csv").read_text()
+
+
+@pytest.mark.slow
+def test_hydra_multirun_shards_plus_merge_give_the_same_index(conf_dir, tiny_dataset, tmp_path):
+    out = tmp_path / "sharded"
+    _cli("maniskill_tactile.collect", conf_dir, "shard=0,1", "num_shards=2", "hydra/launcher=joblib",
+         "hydra.launcher.n_jobs=2", f"out={out}", *TINY, multirun=True)  # fmt: skip
+    assert not (out / "index.csv").exists()  # shard jobs do not merge
+    _cli("maniskill_tactile.collect.merge", conf_dir, f"out={out}", *TINY)
+    assert (out / "index.csv").read_text() == (tiny_dataset / "index.csv").read_text()
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+def test_real_episode_end_to_end(tmp_path):
+    if importlib.util.find_spec("maniskill_tactile.grasp.episode") is None:
+        pytest.skip("the real grasp episode is not available")
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        cfg = compose("collect", overrides=[
+            f"out={tmp_path}", "objects.ids=[005_tomato_soup_can]", "objects.source=proxy", "selection.enabled=false",
+            "selection.fixed_scale=0.8", "collection.valid_per_object=2", "collection.max_attempts_per_object=2",
+            "collection.chunk_size=2", "attempt.env.side_camera_size=64", "progress=false",
+        ])  # fmt: skip
+    summary = collect(cfg, command="pytest")
+    assert summary.attempts == 2
+    assert (tmp_path / "README.md").exists() and (tmp_path / "index.csv").exists()

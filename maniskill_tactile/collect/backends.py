@@ -9,6 +9,7 @@ builds its own backend from the (picklable) config and keeps one env alive while
 
 from __future__ import annotations
 
+import functools
 import importlib
 import logging
 from collections.abc import Callable, Sequence
@@ -113,9 +114,14 @@ def sim_backend(
     planner: dict | None = None,
     perturbation: dict | None = None,
     episode_fn: str = REAL_EPISODE,
+    episode_config: dict | None = None,
     **_: object,
 ) -> AttemptBackend:
-    """The real backend: ``gym.make(env_id, ...)`` per (object, scale) and ``run_grasp_episode``."""
+    """The real backend: ``gym.make(env_id, ...)`` per (object, scale) and ``run_grasp_episode``.
+
+    ``planner``, ``perturbation`` and ``episode_config`` are Hydra ``_target_`` dicts (the latter is passed to
+    the episode function as ``config=``).
+    """
     import gymnasium as gym
     from hydra.utils import instantiate
 
@@ -135,9 +141,12 @@ def sim_backend(
             **env_kwargs,
         )
 
+    episode = import_name(episode_fn)
+    if episode_config:
+        episode = functools.partial(episode, config=instantiate(episode_config))
     return AttemptBackend(
         make_env,
-        import_name(episode_fn),
+        episode,
         num_envs=num_envs,
         planner=instantiate(planner) if planner else None,
         perturbation=instantiate(perturbation) if perturbation else None,
