@@ -1,0 +1,94 @@
+"""``panda_digit``: ManiSkill's Panda with a DIGIT-sized gel pad on each fingertip.
+
+The URDF is derived at first use from ManiSkill's ``panda_v2.urdf`` (see ``digit_urdf``). Each pad link's frame
+lies on its gel surface, centred, with the gel behind it: the left pad's outward normal (towards the object) is
+its -y axis, the right pad's is +y.
+"""
+
+from __future__ import annotations
+
+import torch
+from mani_skill.agents.registration import register_agent
+from mani_skill.agents.robots.panda.panda import Panda
+from mani_skill.utils import common, sapien_utils
+from mani_skill.utils.structs.actor import Actor
+from mani_skill.utils.structs.link import Link
+
+from maniskill_tactile.agents import digit_urdf
+
+_PAD_MATERIAL = dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1)
+
+
+@register_agent()
+class PandaDigit(Panda):
+    """Franka Panda whose fingertips are DIGIT gel pads (20 mm x 30 mm), with pad-level force and width queries."""
+
+    uid = "panda_digit"
+    urdf_config = dict(
+        _materials=dict(gripper=dict(static_friction=2.0, dynamic_friction=2.0, restitution=0.0)),
+        link=dict(
+            panda_leftfinger=dict(_PAD_MATERIAL),
+            panda_rightfinger=dict(_PAD_MATERIAL),
+            panda_leftfinger_pad=dict(_PAD_MATERIAL),
+            panda_rightfinger_pad=dict(_PAD_MATERIAL),
+        ),
+    )
+    keyframes = Panda.keyframes
+
+    GRIPPER_MAX_OPENING = 0.08
+    """metres between the two gel surfaces with the gripper fully open (2 x the 0.04 m finger joint limit)"""
+    PAD_WIDTH = digit_urdf.PAD_WIDTH
+    PAD_HEIGHT = digit_urdf.PAD_HEIGHT
+    GEL_THICKNESS = digit_urdf.GEL_THICKNESS
+    GEL_VISUAL_RECESS = digit_urdf.GEL_VISUAL_RECESS
+
+    @property
+    def urdf_path(self) -> str:
+        # a property, not a class constant: the derived file is written on first use, not at import
+        return str(digit_urdf.panda_digit_urdf_path())
+
+    def _after_init(self):
+        super()._after_init()
+        links = self.robot.get_links()
+        self._pad_links = (
+            sapien_utils.get_obj_by_name(links, "panda_leftfinger_pad"),
+            sapien_utils.get_obj_by_name(links, "panda_rightfinger_pad"),
+        )
+
+    @property
+    def pad_links(self) -> tuple[Link, Link]:
+        """(left, right) gel pad links; each frame sits on its gel surface (see the module docstring)."""
+        return self._pad_links
+
+    def pad_normals(self) -> torch.Tensor:
+        """``[B, 2, 3]`` world-frame outward normals of the (left, right) gel surfaces (towards the object)."""
+        left = self._pad_links[0].pose.to_transformation_matrix()[..., :3, 1]
+        right = self._pad_links[1].pose.to_transformation_matrix()[..., :3, 1]
+        return torch.stack((-left, right), dim=1)
+
+    def pad_contact_forces(self, actor: Actor | Link) -> torch.Tensor:
+        """``[B, 2, 3]`` contact force vectors (N) that ``actor`` exerts on the (left, right) pad."""
+        return torch.stack([self.scene.get_pairwise_contact_forces(pad, actor) for pad in self._pad_links], dim=1)
+
+    def pad_forces(self, actor: Actor | Link) -> torch.Tensor:
+        """``[B, 2]`` float32 normal force (N) ``actor`` presses into the (left, right) gel; 0 when pulling away."""
+        forces = self.pad_contact_forces(actor)
+        # the force on a pad points into it, i.e. against its outward normal
+        normal = -(forces * self.pad_normals()).sum(dim=-1)
+        return normal.clamp(min=0.0).to(torch.float32)
+
+    def is_grasping(self, object: Actor, min_force: float = 0.5, max_angle: float = 85) -> torch.Tensor:
+        """``[B]`` bool: both gel pads push on ``object`` with >= ``min_force`` N within ``max_angle`` deg of
+        their normals (ManiSkill's Panda rule, applied to the pads instead of the whole fingers)."""
+        forces = self.pad_contact_forces(object)
+        inward = -self.pad_normals()
+        magnitude = torch.linalg.norm(forces, dim=-1)
+        angle = torch.stack(
+            [common.compute_angle_between(inward[:, i], forces[:, i]) for i in range(2)], dim=1
+        )
+        ok = (magnitude >= min_force) & (torch.rad2deg(angle) <= max_angle)
+        return ok.all(dim=1)
+
+    def gripper_width(self) -> torch.Tensor:
+        """``[B]`` metres between the two gel surfaces (each finger joint is its pad's distance from the centre)."""
+        return self.robot.get_qpos()[..., -2:].sum(dim=-1)

@@ -1,0 +1,117 @@
+"""Parameters of the DIGIT-style tactile sensor, with TACTO 0.0.3's DIGIT values as defaults.
+
+TACTO's ``config_digit.yml``: 160 x 120 image (H x W), gel 20 mm wide x 30 mm tall, three point lights coloured
+R, G, B at polar angles 30 / 150 / 270 degrees, Gaussian RGB noise sigma = 7 (of 255). TACTO's force model
+(indentation = min(F, 100 N) / 100 * 5 mm) gives exactly 0.1 mm at 2 N, which can never pass the reference paper's
+"> 0.1 mm" validity rule; we use a stiffer-looking, linear gel calibration instead (see ``gel_compliance``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+BACKENDS = ("camera", "raycast")
+
+
+@dataclass
+class TactileSensorConfig:
+    """One DIGIT-style sensor (both pads share it). Lengths in metres, angles in degrees, colours in [0, 1]."""
+
+    height: int = 160
+    """image rows (along the gel's 30 mm tall axis, row 0 at the fingertip end)"""
+    width: int = 120
+    """image columns (along the gel's 20 mm wide axis)"""
+    gel_width: float = 0.020
+    """gel pad width (m); the image spans the full width"""
+    gel_height: float = 0.030
+    """gel pad height (m); the image spans the central height * pixel_size of it (square pixels)"""
+    gel_thickness: float = 0.004
+    """thickness of the gel box on the pad (m); only shapes the robot's collision/visual geometry"""
+    depth_range: float = 0.004
+    """how far in front of the gel the sensor looks ("far", m); must exceed max_indentation"""
+    camera_offset: float = 0.001
+    """the tactile camera sits this far behind the gel surface (m) so objects sunk slightly into the rigid gel
+    (solver penetration) are still seen"""
+    gel_compliance: float = 2.5e-4
+    """force -> indentation calibration (m per N): indentation = min(F * gel_compliance, max_indentation). 2 N
+    gives 0.5 mm, so a 2 N flat contact shows its whole patch well above the paper's 0.1 mm threshold"""
+    max_indentation: float = 0.002
+    """indentation saturates here (m), like TACTO's 100 N / 5 mm cap"""
+    min_force: float = 0.05
+    """forces below this (N) count as no contact, so solver jitter does not draw a print"""
+    light_angles: tuple[float, float, float] = (30.0, 150.0, 270.0)
+    """polar angles of the three lights around the gel (degrees)"""
+    light_colors: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    """RGB colour of each light"""
+    light_elevation: float = 30.0
+    """elevation of the light directions above the gel plane (degrees); grazing light shows the print's slopes"""
+    light_radius: float = 0.020
+    """distance of the point lights from the gel centre (m); shapes the background's colour falloff"""
+    shading_gain: float = 1.2
+    """scale of the shading difference added to the background"""
+    shading_blur_px: float = 2.0
+    """gaussian blur (pixels) of the deformation before shading, standing in for the elastomer's spread"""
+    ambient: float = 0.35
+    """grey level of the unlit gel in the background frame"""
+    noise_sigma: float = 7.0
+    """std of the gaussian RGB noise, in 0..255 units"""
+    backend: str = "camera"
+    """depth source: "camera" (SAPIEN orthographic camera, batched, GPU friendly) or "raycast" (trimesh+embree)"""
+    seed: int = 0
+    """seed of the sensor's own torch.Generator for the noise"""
+
+    def __post_init__(self):
+        self.light_angles = tuple(float(a) for a in self.light_angles)
+        self.light_colors = tuple(tuple(float(c) for c in col) for col in self.light_colors)
+        for name in ("height", "width"):
+            if int(getattr(self, name)) <= 1:
+                raise ValueError(f"TactileSensorConfig.{name} must be an integer > 1, got {getattr(self, name)}")
+        positive = (
+            "gel_width", "gel_height", "gel_thickness", "depth_range", "gel_compliance", "max_indentation",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"TactileSensorConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("camera_offset", "min_force", "noise_sigma", "shading_blur_px", "ambient", "light_radius"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"TactileSensorConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.max_indentation > self.depth_range:
+            raise ValueError(
+                f"TactileSensorConfig.depth_range ({self.depth_range}) must be >= max_indentation "
+                f"({self.max_indentation}), or deep prints would be cut off"
+            )
+        if self.camera_offset >= self.gel_thickness:
+            raise ValueError("TactileSensorConfig.camera_offset must be smaller than gel_thickness")
+        if len(self.light_angles) != len(self.light_colors) or any(len(c) != 3 for c in self.light_colors):
+            raise ValueError(
+                "TactileSensorConfig.light_colors must hold one RGB triple per entry of light_angles, got "
+                f"{self.light_colors} for angles {self.light_angles}"
+            )
+        if not 0 < self.light_elevation < 90:
+            raise ValueError(f"TactileSensorConfig.light_elevation must be in (0, 90), got {self.light_elevation}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"TactileSensorConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
+
+    @property
+    def pixel_size(self) -> float:
+        """edge of one square pixel (m): the image spans the gel's width, and as much of its height as fits"""
+        return min(self.gel_width / self.width, self.gel_height / self.height)
+
+    @property
+    def light_directions(self) -> tuple[tuple[float, float, float], ...]:
+        """unit vectors towards each light in the image frame (x = column, y = row up, z = out of the gel)"""
+        e = math.radians(self.light_elevation)
+        return tuple(
+            (math.cos(math.radians(a)) * math.cos(e), math.sin(math.radians(a)) * math.cos(e), math.sin(e))
+            for a in self.light_angles
+        )
+
+    def indentation(self, force):
+        """calibrated indentation depth (m) for a normal force (N): float or tensor, same type back"""
+        if hasattr(force, "clamp"):
+            depth = (force * self.gel_compliance).clamp(max=self.max_indentation)
+            return depth * (force >= max(self.min_force, 1e-12))
+        if force < max(self.min_force, 1e-12):
+            return 0.0
+        return min(force * self.gel_compliance, self.max_indentation)

@@ -1,0 +1,145 @@
+"""The DIGIT-style sensor model: pure, batched, device-agnostic torch (no simulator import).
+
+Conventions: maps are ``[N, H, W]`` float tensors in metres, row 0 at the fingertip end of the gel, columns along
+its width. ``distance`` is how far the object's surface lies in front of the undeformed gel surface along the pad
+normal (``inf`` where the sensor sees nothing of it). The image frame used for normals and lights is x = column
+direction, y = up the image (towards row 0), z = out of the gel towards the object.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from maniskill_tactile.tactile.config import TactileSensorConfig
+
+# the paper's validity rule: a pad "sees" the grasp if >= 100 px are pressed in by more than 0.1 mm
+VALID_DEPTH_THRESHOLD = 1e-4
+VALID_MIN_PIXELS = 100
+
+
+def deformation_from_distance(
+    distance: torch.Tensor, force: torch.Tensor, cfg: TactileSensorConfig
+) -> torch.Tensor:
+    """How far the gel is pushed in, ``[N, H, W]`` metres.
+
+    TACTO's idea: the object is moved towards the sensor by the calibrated indentation ``cfg.indentation(F)``, and
+    the gel takes the shape of whatever then lies behind its surface. Negative distances (the rigid solver lets
+    objects sink a little into the gel) are clamped to 0 so penetration does not deepen the print.
+
+    Args:
+        distance: ``[N, H, W]`` metres from the undeformed gel surface (``inf`` = nothing there).
+        force: ``[N]`` normal force on the pad, newtons.
+    """
+    if distance.dim() != 3:
+        raise ValueError(f"distance must be [N, H, W], got shape {tuple(distance.shape)}")
+    force = torch.as_tensor(force, dtype=distance.dtype, device=distance.device).reshape(-1)
+    if force.shape[0] != distance.shape[0]:
+        raise ValueError(f"force has {force.shape[0]} entries for {distance.shape[0]} distance maps")
+    depth = cfg.indentation(force)[:, None, None]
+    distance = torch.nan_to_num(distance, nan=math.inf).clamp(min=0.0)
+    return (depth - distance).clamp(min=0.0)
+
+
+def deformed_pixel_count(deformation: torch.Tensor, threshold: float = VALID_DEPTH_THRESHOLD) -> torch.Tensor:
+    """``[N]`` int64: pixels pressed in by more than ``threshold`` metres (the paper's validity count)."""
+    return (deformation > threshold).flatten(1).sum(dim=1)
+
+
+def pixel_centers(cfg: TactileSensorConfig, device=None, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pixel centres in the gel plane (m): ``x [W]`` along the columns, ``y [H]`` up the image (row 0 on top)."""
+    p = cfg.pixel_size
+    x = (torch.arange(cfg.width, device=device, dtype=dtype) + 0.5) * p - cfg.width * p / 2
+    y = cfg.height * p / 2 - (torch.arange(cfg.height, device=device, dtype=dtype) + 0.5) * p
+    return x, y
+
+
+def gaussian_blur(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
+    """Separable gaussian blur of ``[N, H, W]`` maps (replicate border); identity for sigma 0."""
+    if sigma_px <= 0:
+        return maps
+    radius = max(1, int(math.ceil(3 * sigma_px)))
+    t = torch.arange(-radius, radius + 1, device=maps.device, dtype=maps.dtype)
+    k = torch.exp(-0.5 * (t / sigma_px) ** 2)
+    k = k / k.sum()
+    x = maps[:, None]
+    x = torch.nn.functional.pad(x, (radius, radius, 0, 0), mode="replicate")
+    x = torch.nn.functional.conv2d(x, k.view(1, 1, 1, -1))
+    x = torch.nn.functional.pad(x, (0, 0, radius, radius), mode="replicate")
+    x = torch.nn.functional.conv2d(x, k.view(1, 1, -1, 1))
+    return x[:, 0]
+
+
+def normals_from_height(height: torch.Tensor, pixel_size: float) -> torch.Tensor:
+    """Unit surface normals ``[N, H, W, 3]`` of a height map ``[N, H, W]`` (m), by central differences."""
+    h = torch.nn.functional.pad(height[:, None], (1, 1, 1, 1), mode="replicate")[:, 0]
+    dhdx = (h[:, 1:-1, 2:] - h[:, 1:-1, :-2]) / (2 * pixel_size)
+    dhdy = (h[:, :-2, 1:-1] - h[:, 2:, 1:-1]) / (2 * pixel_size)  # rows grow downwards, y grows up
+    n = torch.stack((-dhdx, -dhdy, torch.ones_like(dhdx)), dim=-1)
+    return n / n.norm(dim=-1, keepdim=True)
+
+
+def _lights(cfg: TactileSensorConfig, device, dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    dirs = torch.tensor(cfg.light_directions, device=device, dtype=dtype)  # [K, 3]
+    colors = torch.tensor(cfg.light_colors, device=device, dtype=dtype)  # [K, 3]
+    return dirs, colors
+
+
+def shade(normals: torch.Tensor, cfg: TactileSensorConfig) -> torch.Tensor:
+    """Lambertian shading ``[N, H, W, 3]`` (float, ~0..1) of normals ``[N, H, W, 3]`` by the coloured lights."""
+    dirs, colors = _lights(cfg, normals.device, normals.dtype)
+    lambert = (normals @ dirs.T).clamp(min=0.0)  # [N, H, W, K]
+    return lambert @ colors
+
+
+def background(cfg: TactileSensorConfig, device=None, dtype=torch.float32) -> torch.Tensor:
+    """The untouched gel ``[H, W, 3]`` in 0..255: grey elastomer lit by the three point lights (cos / r^2).
+
+    A procedural stand-in for TACTO's recorded DIGIT background frame (no images are downloaded).
+    """
+    x, y = pixel_centers(cfg, device, dtype)
+    yy, xx = torch.meshgrid(y, x, indexing="ij")
+    img = torch.full((cfg.height, cfg.width, 3), cfg.ambient, device=device, dtype=dtype)
+    lift = cfg.light_radius * math.tan(math.radians(cfg.light_elevation))
+    for angle, color in zip(cfg.light_angles, cfg.light_colors):
+        lx = cfg.light_radius * math.cos(math.radians(angle))
+        ly = cfg.light_radius * math.sin(math.radians(angle))
+        r2 = (xx - lx) ** 2 + (yy - ly) ** 2 + lift**2
+        irradiance = lift / r2**1.5
+        irradiance = irradiance / irradiance.max()
+        img = img + 0.35 * irradiance[..., None] * torch.tensor(color, device=device, dtype=dtype)
+    return (img.clamp(0.0, 1.0) * 255.0)
+
+
+def render_rgb(
+    deformation: torch.Tensor,
+    cfg: TactileSensorConfig,
+    generator: torch.Generator | None = None,
+    bg: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """DIGIT-like image ``[N, H, W, 3]`` uint8 of deformation maps ``[N, H, W]`` (m).
+
+    background + gain * (shading of the pressed-in gel - shading of the flat gel) + N(0, noise_sigma) noise drawn
+    from ``generator`` (on any device; the global RNG is never used). Without a generator no noise is added.
+    """
+    n, h, w = deformation.shape
+    if (h, w) != (cfg.height, cfg.width):
+        raise ValueError(f"deformation is {h}x{w}, config expects {cfg.height}x{cfg.width}")
+    dtype = torch.float32
+    if bg is None:
+        bg = background(cfg, deformation.device, dtype)
+    img = bg.expand(n, h, w, 3).clone()
+    touched = deformation.flatten(1).amax(dim=1) > 0
+    if touched.any():
+        # shade only the pressed sensors: untouched ones are exactly the background (the common case when open)
+        idx = touched.nonzero().squeeze(1)
+        height = -gaussian_blur(deformation[idx].to(dtype), cfg.shading_blur_px)
+        dirs, colors = _lights(cfg, deformation.device, dtype)
+        flat = dirs[:, 2].clamp(min=0.0) @ colors  # shading of the flat gel, [3]
+        diff = shade(normals_from_height(height, cfg.pixel_size), cfg) - flat
+        img[idx] += 255.0 * cfg.shading_gain * diff
+    if generator is not None and cfg.noise_sigma > 0:
+        noise = torch.randn(img.shape, generator=generator, device=generator.device, dtype=dtype)
+        img += cfg.noise_sigma * noise.to(img.device)
+    return img.round_().clamp_(0, 255).to(torch.uint8)

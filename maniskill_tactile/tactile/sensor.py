@@ -1,0 +1,229 @@
+"""SAPIEN glue of the tactile sensor: where the distance maps come from. The physics is in ``model``.
+
+Two interchangeable depth sources give the distance from each undeformed gel surface to the object:
+
+- ``camera`` (default, batched over sub-scenes, the path for GPU rendering): one orthographic SAPIEN camera per
+  pad per sub-scene, mounted ``cfg.camera_offset`` behind the gel surface looking out along the pad normal, reading
+  the raw float ``Position`` and ``Segmentation`` textures of shader pack ``default`` (ManiSkill's depth is int16
+  millimetres, far too coarse for 0.1 mm prints). Pixels of the robot's own links are dropped.
+- ``raycast`` (fast on a CPU): the contacted object's mesh (``set_object_meshes``) is put into each pad's frame by
+  the object's and the pad's poses, cut down to the triangles in the sensing slab, and ray cast with trimesh+embree
+  from the same pixel centres along the same normal.
+
+Nothing is rendered until ``capture`` is called, so sensing costs nothing during control steps.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+
+import numpy as np
+import torch
+import trimesh
+from embreex import mesh_construction, rtcore_scene
+from mani_skill.render.shaders import PREBUILT_SHADER_CONFIGS, set_shader_pack
+from transforms3d.quaternions import mat2quat
+
+from maniskill_tactile import keys
+from maniskill_tactile.tactile import model
+from maniskill_tactile.tactile.config import TactileSensorConfig
+
+log = logging.getLogger(__name__)
+
+SIDES = (keys.TACTILE_LEFT, keys.TACTILE_RIGHT)
+# camera frame (SAPIEN: x forward, y left, z up) in each pad's frame: forward = the pad's outward normal (left -y,
+# right +y), up = the pad's +z (towards the fingertip), so image rows run from the fingertip down to the hand.
+_CAMERA_ROT = {
+    keys.TACTILE_LEFT: np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+    keys.TACTILE_RIGHT: np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+}
+_SIGN = {keys.TACTILE_LEFT: 1.0, keys.TACTILE_RIGHT: -1.0}  # the gel lies on the sign * y > 0 side of its pad frame
+_NEAR = 1e-5
+_ids = itertools.count()
+
+
+def pad_to_image(points: np.ndarray, side: str) -> np.ndarray:
+    """Points ``[..., 3]`` in a pad frame -> image frame (x = columns, y = up the image, z = out of the gel)."""
+    s = _SIGN[side]
+    return np.stack((-s * points[..., 0], points[..., 2], -s * points[..., 1]), axis=-1)
+
+
+class TactileSensor:
+    """Both DIGIT pads of a ``panda_digit`` agent; create it after the agent is loaded (e.g. in ``_load_scene``).
+
+    Args:
+        scene: the env's ``ManiSkillScene``.
+        agent: the ``PandaDigit`` agent (provides ``pad_links``).
+        cfg: sensor parameters; ``cfg.backend`` picks the depth source.
+    """
+
+    def __init__(self, scene, agent, cfg: TactileSensorConfig | None = None):
+        self.scene = scene
+        self.agent = agent
+        self.cfg = cfg or TactileSensorConfig()
+        self.device = torch.device(scene.device)
+        recess = getattr(agent, "GEL_VISUAL_RECESS", None)
+        if recess is not None and self.cfg.camera_offset >= recess:
+            raise ValueError(
+                f"TactileSensorConfig.camera_offset ({self.cfg.camera_offset}) must be < the agent's visual gel "
+                f"recess ({recess}) or the camera would see the pad itself"
+            )
+        self.generator = torch.Generator(device=self.device).manual_seed(self.cfg.seed)
+        self._background = model.background(self.cfg, self.device)
+        self._robot_ids = self._robot_segment_ids()
+        self._meshes: list[trimesh.Trimesh] | None = None
+        # ray-cast grid, built once: pixel centres on the camera plane, rays along +z of the image frame
+        x, y = (t.numpy() for t in model.pixel_centers(self.cfg, dtype=torch.float64))
+        self._grid_x, self._grid_y = x, y
+        yy, xx = np.meshgrid(y, x, indexing="ij")
+        self._origins = np.stack((xx, yy, np.full_like(xx, -self.cfg.camera_offset)), axis=-1).astype(np.float32)
+        self._directions = np.tile(np.array([0.0, 0.0, 1.0], dtype=np.float32), (xx.size, 1))
+        self._cameras = {}
+        self._camera_group = {}
+        if self.cfg.backend == "camera":
+            self._mount_cameras()
+
+    # ---------------------------------------------------------------------------------------------- setup
+    def _robot_segment_ids(self) -> torch.Tensor:
+        """``[B, L]`` per-sub-scene segmentation ids of every robot link (the robot's own links are masked)."""
+        ids = [link.per_scene_id for link in self.agent.robot.get_links()]
+        return torch.stack([torch.as_tensor(i).reshape(-1) for i in ids], dim=1).to(self.device)
+
+    def _mount_cameras(self):
+        cfg = self.cfg
+        set_shader_pack(PREBUILT_SHADER_CONFIGS["default"])  # float Position texture
+        uid = next(_ids)
+        for side, pad in zip(SIDES, self.agent.pad_links):
+            pose = np.eye(4)
+            pose[:3, :3] = _CAMERA_ROT[side]
+            pose[1, 3] = _SIGN[side] * cfg.camera_offset
+            import sapien  # local: only this backend needs it
+
+            cam = self.scene.add_camera(
+                name=f"{side}_{uid}",
+                pose=sapien.Pose(p=pose[:3, 3], q=mat2quat(pose[:3, :3])),
+                width=cfg.width,
+                height=cfg.height,
+                near=_NEAR,
+                far=cfg.camera_offset + cfg.depth_range,
+                fovy=1.0,  # replaced by the orthographic projection below
+                mount=pad,
+            )
+            # orthographic: a height map has no perspective. SAPIEN 3.0.3's 3-argument form leaves left/right at 0
+            # (an infinite projection that renders nothing), so the window is given explicitly; square pixels.
+            half_w, half_h = cfg.width * cfg.pixel_size / 2, cfg.height * cfg.pixel_size / 2
+            for rc in cam._render_cameras:
+                rc.set_orthographic_parameters(_NEAR, cfg.camera_offset + cfg.depth_range, -half_w, half_w, -half_h, half_h)
+            self._cameras[side] = cam
+
+    def set_object_meshes(self, meshes: list[trimesh.Trimesh]) -> None:
+        """Meshes for the ``raycast`` backend: one per sub-scene, in the object actor's local frame."""
+        if len(meshes) != self.scene.num_envs:
+            raise ValueError(f"set_object_meshes needs one mesh per sub-scene ({self.scene.num_envs}), got {len(meshes)}")
+        self._meshes = [m if isinstance(m, trimesh.Trimesh) else trimesh.Trimesh(**m) for m in meshes]
+
+    # --------------------------------------------------------------------------------------- distance maps
+    def _camera_distance(self, object_actor) -> dict[str, torch.Tensor]:
+        self.scene.update_render(update_sensors=False, update_human_render_cameras=False)
+        out = {}
+        for side, cam in self._cameras.items():
+            if self.scene.gpu_sim_enabled:
+                if side not in self._camera_group:
+                    self._camera_group[side] = self.scene.render_system_group.create_camera_group(
+                        cam._render_cameras, ["Position", "Segmentation"]
+                    )
+                group = self._camera_group[side]
+                group.take_picture()
+                pos = group.get_picture_cuda("Position").torch()
+                seg = group.get_picture_cuda("Segmentation").torch()
+            else:
+                pos_list, seg_list = [], []
+                for rc in cam._render_cameras:
+                    rc.take_picture()
+                    pos_list.append(torch.from_numpy(rc.get_picture("Position")))
+                    seg_list.append(torch.from_numpy(rc.get_picture("Segmentation").astype(np.int64)))
+                pos, seg = torch.stack(pos_list), torch.stack(seg_list)
+            pos, seg = pos.to(self.device), seg[..., 1].to(self.device).long()
+            keep = seg != 0  # 0 = nothing within the sensing range
+            keep &= ~(seg[..., None] == self._robot_ids[:, None, None, :]).any(-1)
+            if object_actor is not None:
+                keep &= seg == torch.as_tensor(object_actor.per_scene_id, device=self.device).reshape(-1, 1, 1)
+            # Position is in the OpenGL camera frame (looking down -z)
+            distance = -pos[..., 2] - self.cfg.camera_offset
+            out[side] = torch.where(keep, distance, torch.full_like(distance, torch.inf))
+        return out
+
+    def _raycast_distance(self, object_actor) -> dict[str, torch.Tensor]:
+        if object_actor is None or self._meshes is None:
+            raise ValueError("the raycast backend needs object_actor in capture() and set_object_meshes() first")
+        obj_pose = object_actor.pose.to_transformation_matrix().cpu().numpy()
+        out = {}
+        for side, pad in zip(SIDES, self.agent.pad_links):
+            pad_pose = pad.pose.to_transformation_matrix().cpu().numpy()
+            maps = []
+            for b, mesh in enumerate(self._meshes):
+                rel = np.linalg.solve(pad_pose[b], obj_pose[b])  # object -> pad frame
+                verts = pad_to_image(mesh.vertices @ rel[:3, :3].T + rel[:3, 3], side)
+                maps.append(self._raycast_one(verts, mesh.faces))
+            out[side] = torch.from_numpy(np.stack(maps)).to(self.device)
+        return out
+
+    def _raycast_one(self, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """Distance map ``[H, W]`` float32 of one mesh already in the image frame (z = distance from the gel)."""
+        cfg = self.cfg
+        out = np.full((cfg.height, cfg.width), np.inf, dtype=np.float32)
+        half_w, half_h = cfg.width * cfg.pixel_size / 2, cfg.height * cfg.pixel_size / 2
+        tri = verts[faces]  # [F, 3, 3]
+        lo, hi = tri.min(axis=1), tri.max(axis=1)
+        # only the triangles that reach into the sensing slab in front of the gel can be hit
+        sel = (
+            (hi[:, 0] >= -half_w) & (lo[:, 0] <= half_w) & (hi[:, 1] >= -half_h) & (lo[:, 1] <= half_h)
+            & (hi[:, 2] >= -cfg.camera_offset) & (lo[:, 2] <= cfg.depth_range)
+        )
+        if not sel.any():
+            return out
+        x, y = self._grid_x, self._grid_y
+        box_lo, box_hi = lo[sel].min(axis=0), hi[sel].max(axis=0)
+        # cast only the rays inside the image-plane bounding box of those triangles (x ascends, y descends)
+        c0, c1 = np.searchsorted(x, box_lo[0]), np.searchsorted(x, box_hi[0], side="right")
+        r0, r1 = np.searchsorted(-y, -box_hi[1]), np.searchsorted(-y, -box_lo[1], side="right")
+        if c1 <= c0 or r1 <= r0:
+            return out
+        origins = np.ascontiguousarray(self._origins[r0:r1, c0:c1].reshape(-1, 3))
+        directions = self._directions[: origins.shape[0]]
+        # embree directly: trimesh's intersects_location is ~10x slower for first hits and builds more than needed
+        scene = rtcore_scene.EmbreeScene()
+        mesh_construction.TriangleMesh(scene, np.ascontiguousarray(tri[sel], dtype=np.float32))
+        hit = scene.run(origins, directions, output=1)
+        dist = hit["tfar"].astype(np.float64) - cfg.camera_offset
+        ok = (hit["primID"] >= 0) & (dist <= cfg.depth_range)
+        out[r0:r1, c0:c1] = np.where(ok, dist, np.inf).reshape(r1 - r0, c1 - c0)
+        return out
+
+    # ------------------------------------------------------------------------------------------ capture
+    def distance_maps(self, object_actor=None) -> dict[str, torch.Tensor]:
+        """``{side: [B, H, W] float32}`` metres from each undeformed gel surface to the object (inf = none)."""
+        if self.cfg.backend == "raycast":
+            return self._raycast_distance(object_actor)
+        return self._camera_distance(object_actor)
+
+    def capture(self, forces: torch.Tensor, object_actor=None) -> dict[str, dict[str, torch.Tensor]]:
+        """Render both pads now.
+
+        Args:
+            forces: ``[B, 2]`` normal force (N) on the (left, right) pad, e.g. ``agent.pad_forces(actor)``.
+            object_actor: only this actor may press the gel (required by ``raycast``); ``None`` = anything
+                but the robot (camera backend only).
+
+        Returns:
+            ``{keys.TACTILE_LEFT: {keys.RGB: [B,H,W,3] uint8, keys.DEFORMATION: [B,H,W] float32 m}, keys.TACTILE_RIGHT: ...}``
+        """
+        forces = torch.as_tensor(forces, dtype=torch.float32, device=self.device).reshape(-1, 2)
+        distances = self.distance_maps(object_actor)
+        obs = {}
+        for i, side in enumerate(SIDES):
+            deformation = model.deformation_from_distance(distances[side].float(), forces[:, i], self.cfg)
+            rgb = model.render_rgb(deformation, self.cfg, self.generator, self._background)
+            obs[side] = {keys.RGB: rgb, keys.DEFORMATION: deformation}
+        return obs

@@ -1,0 +1,124 @@
+"""The SAPIEN glue: camera vs ray-cast depth, robot masking, analytic prints in a real scene."""
+
+import math
+
+import pytest
+import torch
+
+from maniskill_tactile import keys
+from maniskill_tactile.tactile import model
+from maniskill_tactile.tactile.config import TactileSensorConfig
+
+pytestmark = pytest.mark.sim
+
+CFG = TactileSensorConfig()
+P = CFG.pixel_size
+
+
+def make_env(shape, size):
+    from maniskill_tactile.tactile.probe import TactileProbeEnv
+
+    env = TactileProbeEnv(obs_mode="none", shape=shape, size=size, render_mode=None, sensor_configs=dict(width=8, height=8))
+    env.reset(seed=0)
+    return env
+
+
+@pytest.fixture(scope="module")
+def box_env():
+    env = make_env("box", (0.005, 0.01, 0.004))  # a 10 x 8 mm face (pad x, pad z)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def sphere_env():
+    env = make_env("sphere", 0.015)
+    yield env
+    env.close()
+
+
+def both_backends(env, forces):
+    sensor = env.tactile
+    out = {}
+    for backend in ("camera", "raycast"):
+        sensor.cfg.backend = backend
+        out[backend] = sensor.capture(forces, env.obj)
+    sensor.cfg.backend = "camera"
+    return out
+
+
+def test_flat_box_face_gives_the_calibrated_patch_on_both_backends(box_env):
+    box_env.place_against_pad(0, 0.0, offset=(0.002, -0.003))
+    forces = torch.tensor([[3.0, 3.0]])
+    out = both_backends(box_env, forces)
+    expected_px = (0.010 / P) * (0.008 / P)
+    for backend, obs in out.items():
+        left = obs[keys.TACTILE_LEFT][keys.DEFORMATION][0]
+        pressed = left > 0
+        assert abs(pressed.sum().item() - expected_px) < 2 * (0.018 / P), backend  # within a pixel rim
+        assert torch.allclose(left[pressed], torch.full_like(left[pressed], CFG.indentation(3.0)), atol=2e-6), backend
+        # the right pad touches nothing (the box is only against the left one)
+        assert obs[keys.TACTILE_RIGHT][keys.DEFORMATION].abs().max() == 0, backend
+
+
+def test_camera_and_raycast_give_the_same_map(box_env, sphere_env):
+    box_env.place_against_pad(0, 0.0003, offset=(-0.003, 0.004))
+    sphere_env.place_against_pad(1, 0.0001, offset=(0.001, 0.002))
+    for env in (box_env, sphere_env):
+        out = both_backends(env, torch.tensor([[4.0, 4.0]]))
+        for side in keys.TACTILE_SENSORS:
+            a = out["camera"][side][keys.DEFORMATION]
+            b = out["raycast"][side][keys.DEFORMATION]
+            differ = (a - b).abs() > 2e-6
+            assert differ.sum() <= 0.02 * max(1, (a > 0).sum().item()), (env.shape, side)  # only rim pixels
+            assert (a > 0).sum() == pytest.approx((b > 0).sum().item(), rel=0.03, abs=3)
+
+
+def test_sphere_print_radius_in_the_scene(sphere_env):
+    sphere_env.place_against_pad(1, 0.0)
+    force = 4.0
+    out = sphere_env.tactile.capture(torch.tensor([[0.0, force]]), sphere_env.obj)
+    deformation = out[keys.TACTILE_RIGHT][keys.DEFORMATION][0]
+    radius = math.sqrt((deformation > 0).sum().item() / math.pi) * P
+    assert abs(radius - math.sqrt(2 * 0.015 * CFG.indentation(force))) < 2 * P
+    assert out[keys.TACTILE_LEFT][keys.DEFORMATION].abs().max() == 0
+
+
+def test_robot_fingers_are_masked_when_closed_on_nothing(box_env):
+    env = box_env
+    env.place_against_pad(0, 0.2)  # object far away
+    qpos = env.agent.robot.get_qpos().clone()
+    qpos[:, -2:] = 0.0  # pads touch each other: without the mask each would see the other at distance 0
+    env.agent.robot.set_qpos(qpos)
+    try:
+        depth = env.tactile.distance_maps(None)
+        for side in keys.TACTILE_SENSORS:
+            assert torch.isinf(depth[side]).all(), side
+            out = env.tactile.capture(torch.tensor([[5.0, 5.0]]))
+            assert out[side][keys.DEFORMATION].abs().max() == 0
+    finally:
+        qpos[:, -2:] = 0.04
+        env.agent.robot.set_qpos(qpos)
+
+
+def test_capture_shapes_and_dtypes(box_env):
+    box_env.place_against_pad(0, 0.0)
+    out = box_env.tactile.capture(torch.tensor([[2.0, 0.0]]), box_env.obj)
+    assert set(out) == {keys.TACTILE_LEFT, keys.TACTILE_RIGHT}
+    for side in keys.TACTILE_SENSORS:
+        assert out[side][keys.RGB].shape == (1, CFG.height, CFG.width, 3)
+        assert out[side][keys.RGB].dtype == torch.uint8
+        assert out[side][keys.DEFORMATION].shape == (1, CFG.height, CFG.width)
+        assert out[side][keys.DEFORMATION].dtype == torch.float32
+        assert out[side][keys.DEFORMATION].device == box_env.device
+    assert model.deformed_pixel_count(out[keys.TACTILE_LEFT][keys.DEFORMATION]).item() > model.VALID_MIN_PIXELS
+
+
+def test_raycast_requires_meshes_and_actor(box_env):
+    from maniskill_tactile.tactile.sensor import TactileSensor
+
+    sensor = TactileSensor(box_env.scene, box_env.agent, TactileSensorConfig(backend="raycast"))
+    with pytest.raises(ValueError, match="set_object_meshes"):
+        sensor.capture(torch.zeros(1, 2), box_env.obj)
+    with pytest.raises(ValueError, match="one mesh per sub-scene"):
+        sensor.set_object_meshes([])
