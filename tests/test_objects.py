@@ -282,3 +282,20 @@ def test_custom_config_and_typos():
         ObjectSetConfig.from_cfg({"ids": ["004_sugar_box"], "scale": [0.8]})
     with pytest.raises(KeyError, match="valid ids"):
         ObjectSetConfig(ids=["004_sugar"])
+
+
+def test_obj_material_with_trailing_space_gets_a_fixed_copy(tmp_path):
+    d = tmp_path / "m"
+    d.mkdir()
+    trimesh.creation.box((0.05, 0.05, 0.05)).export(d / "textured.obj")
+    text = (d / "textured.obj").read_text()
+    (d / "textured.obj").write_text("mtllib textured.mtl\n" + text)
+    (d / "textured.mtl").write_text("newmtl material_0\nmap_Kd texture_map.jpg \n")
+    with pytest.raises(FileNotFoundError, match="texture_map.jpg"):
+        processing.prepare_visual(d / "textured.obj", "x")
+    (d / "texture_map.jpg").write_bytes(b"jpg")
+    fixed = processing.prepare_visual(d / "textured.obj", "x")
+    assert fixed != d / "textured.obj" and fixed.read_text() == (d / "textured.obj").read_text()
+    assert (fixed.parent / "textured.mtl").read_text().splitlines()[1] == "map_Kd texture_map.jpg"
+    assert (d / "textured.mtl").read_text().endswith("jpg \n")  # the user's file is untouched
+    assert processing.prepare_visual(d / "textured.obj", "x") == fixed

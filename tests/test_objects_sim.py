@@ -114,3 +114,28 @@ def test_real_tomato_soup_can_rests_on_the_table(shared_ycb):
 @pytest.mark.parametrize("object_id", [i for i in REAL if i != "005_tomato_soup_can"])
 def test_real_meshes_decompose_and_rest(shared_ycb, object_id):
     _check_real(shared_ycb, object_id)
+
+
+@pytest.mark.sim
+@pytest.mark.shared_data
+def test_real_scan_keeps_its_texture_and_grey_renders_grey(shared_ycb):
+    """The google_16k .mtl has a trailing space after the texture name; the builder's fixed copy must render."""
+    import sapien.physx as physx
+    from mani_skill.envs.scene import ManiSkillScene
+    from mani_skill.envs.utils.system.backend import parse_sim_and_render_backend
+
+    def centre_pixels(grey):
+        be = parse_sim_and_render_backend("physx_cpu", "sapien_cpu")
+        sub = sapien.Scene([physx.PhysxCpuSystem(), sapien.render.RenderSystem(be.render_device)])
+        sub.set_ambient_light([0.6, 0.6, 0.6])
+        scene = ManiSkillScene([sub], device="cpu", backend=be)
+        builder.build_object(scene, "005_tomato_soup_can", 0.8, source="ycb_folder", ycb_root=shared_ycb, grey=grey)
+        cam = sub.add_camera("c", 64, 64, 0.8, 0.01, 10)
+        cam.entity.set_pose(sapien.Pose([-0.3, 0, 0.04]))  # looks along +x at the can's side
+        sub.update_render()
+        cam.take_picture()
+        return cam.get_picture("Color")[24:40, 24:40, :3]
+
+    textured, grey = centre_pixels(False), centre_pixels(True)
+    saturation = lambda img: float((img.max(-1) - img.min(-1)).mean())  # noqa: E731
+    assert saturation(grey) < 1e-3 < 0.03 < saturation(textured)

@@ -90,7 +90,7 @@ def _prepare_real(r: ResolvedMesh, params: proc.CoacdParams) -> tuple:
         tf = proc.canonical_transform(surface)
         surface.apply_transform(tf)
         parts, ply = proc.convex_decomposition(surface, params, what)
-    return surface, parts, ply, r.visual_path, tf
+    return surface, parts, ply, proc.prepare_visual(r.visual_path, r.object_id), tf
 
 
 @functools.lru_cache(maxsize=64)

@@ -280,3 +280,71 @@ def write_parts(parts: list[trimesh.Trimesh], cache: Path, key: str) -> Path:
         np.savez(f, **arrays)
     os.replace(tmp, npz)
     return ply
+
+
+# --- visual files --------------------------------------------------------------------------------------------
+
+
+def prepare_visual(path: Path, object_id: str = "?") -> Path:
+    """A visual file SAPIEN can load with its texture: the file itself, or a fixed copy of an OBJ's material.
+
+    The official google_16k ``textured.mtl`` ends ``map_Kd texture_map.jpg `` with a trailing space, which SAPIEN
+    takes as part of the file name and fails on at the first render. The fix goes to a cache folder (the user's
+    files are never edited): a copy of the .obj, the rewritten .mtl and links to the textures.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".obj":
+        return path
+    mtls = [ln.split(None, 1)[1].strip() for ln in _head_lines(path) if ln.startswith("mtllib ")]
+    fixed: dict[str, str] = {}
+    textures: list[Path] = []
+    for name in mtls:
+        mtl = path.parent / name
+        if not mtl.is_file():
+            raise FileNotFoundError(f"{object_id}: {path} names material file {name!r}, not found: {mtl}")
+        lines = mtl.read_text(errors="replace").splitlines()
+        out = []
+        for ln in lines:
+            key = ln.split(None, 1)[0] if ln.strip() else ""
+            if key.lower().startswith("map_") or key.lower() in ("bump", "disp", "decal", "norm"):
+                tex = ln.split(None, 1)[1].strip() if len(ln.split(None, 1)) > 1 else ""
+                if not (mtl.parent / tex).is_file():
+                    raise FileNotFoundError(f"{object_id}: {mtl} names texture {tex!r}, not found in {mtl.parent}")
+                textures.append(mtl.parent / tex)
+                ln = f"{key} {tex}"
+            out.append(ln.rstrip())
+        if out != lines:
+            fixed[name] = "\n".join(out) + "\n"
+    if not fixed:
+        return path
+    digest = hashlib.sha256((str(path.resolve()) + json.dumps(fixed, sort_keys=True)).encode()).hexdigest()[:24]
+    d = cache_dir().parent / "visual" / digest
+    if not (d / path.name).exists():
+        d.mkdir(parents=True, exist_ok=True)
+        for name, text in fixed.items():
+            (d / name).write_text(text)
+        import shutil
+
+        # the .obj is copied, not linked: SAPIEN resolves links and would read the original .mtl beside it
+        shutil.copy2(path, d / f".{path.name}.tmp")
+        os.replace(d / f".{path.name}.tmp", d / path.name)
+        for src in textures:
+            dst = d / src.name
+            if not dst.exists():
+                try:
+                    dst.symlink_to(src.resolve())
+                except OSError:  # no symlinks on this filesystem
+                    shutil.copy2(src, dst)
+    logger.debug("%s: visual %s uses a fixed material copy in %s", object_id, path, d)
+    return d / path.name
+
+
+def _head_lines(path: Path, limit: int = 200) -> list[str]:
+    """The first lines of a text mesh file (``mtllib`` sits in the header; no need to read 16k faces)."""
+    out = []
+    with open(path, errors="replace") as f:
+        for i, ln in enumerate(f):
+            if i >= limit:
+                break
+            out.append(ln.rstrip("\n"))
+    return out
