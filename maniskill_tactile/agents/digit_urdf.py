@@ -4,7 +4,7 @@ Changes to ``panda_v2.urdf``:
 - every mesh path is made absolute (the derived file lives in a cache directory);
 - on each finger the rubber-tip collision box (17.5 x 15.2 x 18.5 mm) is removed and the finger's visual mesh,
   which includes that tip, is replaced by boxes matching the remaining collision boxes;
-- the (empty) ``panda_*finger_pad`` links get a DIGIT-sized gel box (20 mm wide x 30 mm tall x 4 mm) whose outer
+- the (empty) ``panda_*finger_pad`` links get a DIGIT-sized gel box (20 mm wide x 30 mm tall x 5 mm) whose outer
   face lies in the pad link's x-z plane (where the stock tip's face was), plus a housing box behind it that fills
   the rest of the old tip's depth. The pad keeps the tip's collision role, so grasps happen on the gel.
 - the gel's *visual* box is recessed a little behind the collision surface: the tactile camera sits inside the gel
@@ -31,9 +31,9 @@ FORMAT_VERSION = "1"  # bump when the derivation below changes, so stale cache f
 
 PAD_WIDTH = 0.020  # TACTO DIGIT gel: 20 mm wide (pad x)
 PAD_HEIGHT = 0.030  # ... and 30 mm tall (pad z, along the finger)
-GEL_THICKNESS = 0.004
+GEL_THICKNESS = 0.005
 TIP_DEPTH = 0.0152  # depth of the stock rubber tip (pad y); the housing fills it behind the gel
-GEL_VISUAL_RECESS = 0.0015  # visual gel face lies this far behind the collision face (> camera offset)
+GEL_VISUAL_RECESS = 0.0035  # visual gel face lies this far behind the collision face (> camera offset)
 PAD_MASS = 0.01
 RUBBER_TIP_SIZE = (17.5e-3, 15.2e-3, 18.5e-3)
 FINGERS = {"panda_leftfinger": +1.0, "panda_rightfinger": -1.0}  # side sign: the pad body lies at sign * y > 0

@@ -26,13 +26,13 @@ class TactileSensorConfig:
     """gel pad width (m); the image spans the full width"""
     gel_height: float = 0.030
     """gel pad height (m); the image spans the central height * pixel_size of it (square pixels)"""
-    gel_thickness: float = 0.004
-    """thickness of the gel box on the pad (m); only shapes the robot's collision/visual geometry"""
+    gel_thickness: float = 0.005
+    """thickness of the gel box on the pad (m), as in ``panda_digit``; bounds camera_offset"""
     depth_range: float = 0.004
     """how far in front of the gel the sensor looks ("far", m); must exceed max_indentation"""
-    camera_offset: float = 0.001
-    """the tactile camera sits this far behind the gel surface (m) so objects sunk slightly into the rigid gel
-    (solver penetration) are still seen"""
+    camera_offset: float = 0.003
+    """the tactile camera sits this far behind the gel surface (m) so objects the rigid-body solver lets sink into
+    the gel (measured: up to ~2 mm under a 24 N squeeze) are still seen"""
     gel_compliance: float = 2.5e-4
     """force -> indentation calibration (m per N): indentation = min(F * gel_compliance, max_indentation). 2 N
     gives 0.5 mm, so a 2 N flat contact shows its whole patch well above the paper's 0.1 mm threshold"""

@@ -1,0 +1,107 @@
+"""panda_digit: the derived URDF and the agent's pad queries."""
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from maniskill_tactile.agents import digit_urdf
+
+
+def _boxes(link, tag):
+    return [[float(v) for v in b.get("size").split()] for b in link.findall(f"{tag}/geometry/box")]
+
+
+def test_derived_urdf_has_digit_pads_and_no_rubber_tip(tmp_path, monkeypatch):
+    monkeypatch.setenv("MST_CACHE_DIR", str(tmp_path))
+    path = digit_urdf.panda_digit_urdf_path()
+    assert path.parent == tmp_path and path.with_suffix(".srdf").is_file()
+    assert digit_urdf.panda_digit_urdf_path() == path  # cached by hash, stable
+    root = ET.parse(path).getroot()
+    links = {link.get("name"): link for link in root.findall("link")}
+    for finger in ("panda_leftfinger", "panda_rightfinger"):
+        assert not any(np.allclose(s, digit_urdf.RUBBER_TIP_SIZE) for s in _boxes(links[finger], "collision"))
+        assert links[finger].find("visual/geometry/mesh") is None  # the tip-bearing mesh is gone
+        pad = _boxes(links[f"{finger}_pad"], "collision")
+        gel = [s for s in pad if np.isclose(s[1], digit_urdf.GEL_THICKNESS)]
+        assert gel and np.allclose([gel[0][0], gel[0][2]], [0.020, 0.030])
+    for mesh in root.iter("mesh"):
+        assert Path(mesh.get("filename")).is_absolute() and Path(mesh.get("filename")).is_file()
+    srdf = ET.parse(path.with_suffix(".srdf")).getroot()
+    pairs = {(d.get("link1"), d.get("link2")) for d in srdf.findall("disable_collisions")}
+    assert ("panda_leftfinger", "panda_leftfinger_pad") in pairs
+
+
+def test_gel_face_is_on_the_pad_frame_plane():
+    root = ET.fromstring(digit_urdf.derive_urdf(digit_urdf.SOURCE_URDF.read_text(), digit_urdf.SOURCE_URDF.parent))
+    for name, sign in digit_urdf.FINGERS.items():
+        pad = [link for link in root.findall("link") if link.get("name") == f"{name}_pad"][0]
+        for coll in pad.findall("collision"):
+            y = float(coll.find("origin").get("xyz").split()[1])
+            half = float(coll.find("geometry/box").get("size").split()[1]) / 2
+            assert sign * (y - sign * half) >= -1e-9  # every pad box lies behind the gel plane y = 0
+
+
+@pytest.fixture(scope="module")
+def env():
+    import gymnasium as gym
+
+    import maniskill_tactile  # noqa: F401
+
+    from maniskill_tactile.tactile.probe import TactileProbeEnv
+
+    e = TactileProbeEnv(obs_mode="none", shape="box", size=(0.01, 0.015, 0.01), kinematic=False, render_mode=None,
+                        sensor_configs=dict(width=8, height=8), control_mode="pd_joint_pos")
+    e.reset(seed=0)
+    yield e
+    e.close()
+    assert gym  # imported for registration side effects only
+
+
+@pytest.mark.sim
+def test_registered_and_open_width(env):
+    from mani_skill.agents.registration import REGISTERED_AGENTS
+
+    from maniskill_tactile.agents.panda_digit import PandaDigit
+
+    assert REGISTERED_AGENTS["panda_digit"].agent_cls is PandaDigit
+    agent = env.agent
+    assert "rest" in agent.keyframes
+    left, right = (link.pose.p for link in agent.pad_links)
+    assert agent.gripper_width().item() == pytest.approx(PandaDigit.GRIPPER_MAX_OPENING, abs=1e-4)
+    assert torch.linalg.norm(left - right).item() == pytest.approx(PandaDigit.GRIPPER_MAX_OPENING, abs=1e-4)
+
+
+@pytest.mark.sim
+def test_grasp_happens_on_the_gel(env):
+    agent = env.agent
+    obj = env.obj
+    for body in obj._bodies:
+        body.disable_gravity = True  # float the box between the pads
+    env.place_against_pad(0, 0.005)
+    center = (agent.pad_links[0].pose.p + agent.pad_links[1].pose.p) / 2
+    obj.set_pose(type(obj.pose).create_from_pq(p=center, q=torch.tensor([[1.0, 0, 0, 0]])))
+    # gripper action is normalised: -1 = the -0.01 m target, which squeezes the box with the PD force
+    action = torch.tensor(np.r_[agent.robot.get_qpos()[0, :7].numpy(), -1.0], dtype=torch.float32)[None]
+    for _ in range(40):
+        env.step(action)
+    forces = agent.pad_forces(obj)
+    assert forces.shape == (1, 2) and forces.dtype == torch.float32
+    assert (forces > 1.0).all(), forces
+    assert agent.is_grasping(obj, min_force=1.0).item()
+    # the box is 30 mm along the closing axis; the rigid solver lets a ~24 N squeeze sink it a little into the gels
+    width = agent.gripper_width().item()
+    assert 0.025 < width <= 0.0305
+    left, right = (link.pose.p for link in agent.pad_links)
+    assert torch.linalg.norm(left - right).item() == pytest.approx(width, abs=2e-4)
+    # the fingers behind the pads do not touch it: the contact is on the gel
+    for finger in (agent.finger1_link, agent.finger2_link):
+        assert torch.linalg.norm(env.scene.get_pairwise_contact_forces(finger, obj)).item() < 1e-3
+    obs = env.tactile.capture(forces, obj)
+    from maniskill_tactile import keys
+    from maniskill_tactile.tactile import model
+
+    for side in keys.TACTILE_SENSORS:
+        assert model.deformed_pixel_count(obs[side][keys.DEFORMATION]).item() > model.VALID_MIN_PIXELS
