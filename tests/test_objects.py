@@ -26,6 +26,7 @@ def isolated(tmp_path, monkeypatch):
     monkeypatch.setenv("MS_ASSET_DIR", str(tmp_path / "no_maniskill"))
     monkeypatch.delenv("MST_YCB_ROOT", raising=False)
     builder._prepare_cached.cache_clear()
+    monkeypatch.setattr("maniskill_tactile.objects.sources._LOGGED", set())
     yield
     builder._prepare_cached.cache_clear()
 

@@ -122,8 +122,10 @@ def resolve_mesh(object_id: str, source: str = "auto", ycb_root: str | Path | No
         if (root / object_id).is_dir():
             r = _from_ycb_folder(object_id, root)
         else:
-            logger.warning("%s: not in YCB folder %s; using the stand-in proxy:%s", object_id, root, object_id)
             r = _proxy(object_id)
+            if (object_id, root) not in _LOGGED:  # said once: the stand-in is a choice made loudly, not silently
+                _LOGGED.add((object_id, root))
+                logger.warning("%s: not in YCB folder %s; using the stand-in proxy:%s", object_id, root, object_id)
     else:
         r = _proxy(object_id)
     if (object_id, r) not in _LOGGED:  # once per process: auto resolution runs for every build
