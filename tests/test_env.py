@@ -1,0 +1,104 @@
+"""TactileGraspStability-v1: registration, observations, seeding, depth units."""
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import maniskill_tactile  # noqa: F401  (registers the task)
+from maniskill_tactile import keys
+
+pytestmark = pytest.mark.sim
+
+LIGHT_BOX = "box:60x30x60@0.1"
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gym.make(
+        "TactileGraspStability-v1",
+        obs_mode="rgbd",
+        control_mode="pd_joint_pos",
+        object_ids=[LIGHT_BOX],
+        object_scales=[1.0],
+        tactile=dict(backend="raycast"),
+    )
+    yield e
+    e.close()
+
+
+def test_make_from_a_fresh_interpreter():
+    code = (
+        "import gymnasium as gym, maniskill_tactile; "
+        "e = gym.make('TactileGraspStability-v1', obs_mode='state_dict', object_ids=['box:50x30x40@0.1']); "
+        "o, _ = e.reset(seed=1); print(sorted(o['extra']))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert keys.PAD_FORCES in out.stdout
+
+
+def test_observation_layout(env):
+    obs, _ = env.reset(seed=3)
+    data = obs["sensor_data"]
+    side = data[keys.SIDE_CAMERA]
+    assert side[keys.RGB].shape == (1, 224, 224, 3) and side[keys.RGB].dtype == torch.uint8
+    assert side[keys.DEPTH].shape == (1, 224, 224) and side[keys.DEPTH].dtype == torch.float32
+    assert data[keys.OVERHEAD_CAMERA][keys.DEPTH].dtype == torch.float32
+    for s in keys.TACTILE_SENSORS:
+        assert data[s][keys.RGB].dtype == torch.uint8 and data[s][keys.DEFORMATION].dtype == torch.float32
+    assert obs["extra"][keys.PAD_FORCES].shape == (1, 2)
+
+
+def test_side_depth_is_float_metres_matching_the_table(env):
+    env.reset(seed=5)
+    base = env.unwrapped
+    depth = base.capture_sample()[keys.SIDE_CAMERA][keys.DEPTH][0]
+    p = base.scene.sensors[keys.SIDE_CAMERA].get_params()
+    k, ext = p["intrinsic_cv"][0].double(), p["extrinsic_cv"][0].double()
+    # analytic depth of the table plane z = 0 at every pixel: ray from the camera centre through the pixel
+    r, t = ext[:, :3], ext[:, 3]
+    centre = -r.T @ t
+    h, w = depth.shape
+    v, u = torch.meshgrid(torch.arange(h) + 0.5, torch.arange(w) + 0.5, indexing="ij")
+    ray_cam = torch.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], torch.ones_like(u)], -1).double()
+    ray_world = ray_cam @ r  # R^T applied to row vectors
+    s = -centre[2] / ray_world[..., 2]  # camera-z depth at which the ray reaches z = 0
+    on_table = (s > 0) & (depth > 0)
+    close = (depth.double() - s).abs() < 2e-3
+    # the table fills most of the lower image; sub-millimetre agreement is impossible with int16 mm depth
+    assert on_table.float().mean() > 0.3
+    assert close[on_table].float().mean() > 0.6
+    assert (depth.double() - s).abs()[close & on_table].mean() < 5e-4
+
+
+def test_seeded_reset_places_the_object_reproducibly(env):
+    base = env.unwrapped
+    env.reset(seed=11)
+    a = base.obj.pose.raw_pose.clone()
+    env.reset(seed=12)
+    b = base.obj.pose.raw_pose.clone()
+    env.reset(seed=11)
+    c = base.obj.pose.raw_pose.clone()
+    assert torch.allclose(a, c, atol=1e-6) and not torch.allclose(a, b)
+    assert float(a[0, 2]) == pytest.approx(0.03, abs=2e-3)  # resting on the table
+    assert (a[0, :2].abs() <= base.workspace + 1e-3).all()
+
+
+def test_success_needs_a_lift():
+    # evaluate() before mark_lift_start(): never a success, whatever the state
+    e = gym.make("TactileGraspStability-v1", obs_mode="none", object_ids=[LIGHT_BOX], object_scales=[1.0])
+    e.reset(seed=0)
+    info = e.unwrapped.evaluate()
+    assert not bool(info["success"][0]) and np.isnan(float(info["grip_rise"][0]))
+    e.close()
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="object_scales"):
+        gym.make("TactileGraspStability-v1", object_ids=[LIGHT_BOX], object_scales=[-1.0])
+    with pytest.raises(ValueError, match="box:"):
+        gym.make("TactileGraspStability-v1", object_ids=["box:10x10@0.1"], object_scales=[1.0])

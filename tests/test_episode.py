@@ -1,0 +1,146 @@
+"""The scripted grasp episode on primitives of known size and mass (analytic expectations)."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import maniskill_tactile  # noqa: F401
+from maniskill_tactile import keys
+from maniskill_tactile.grasp.episode import EpisodeConfig, run_grasp_episode
+from maniskill_tactile.grasp.planner import AnalyticPlanner, Grasp, GraspPerturbation
+
+pytestmark = pytest.mark.sim
+
+# 60 x 30 x 60 mm box: the 30 mm side fits the 80 mm opening; 0.1 kg needs far less than the grip's friction
+LIGHT_BOX = "box:60x30x60@0.1"
+# 1.5 kg needs 14.7 N of friction; two pads at the 2.5 N hold give at most 2 x 2.5 x mu_eff ~ 6.5 N
+HEAVY_BOX = "box:60x30x60@1.5"
+
+
+def _make(object_id):
+    return gym.make(
+        "TactileGraspStability-v1",
+        obs_mode="none",
+        control_mode="pd_joint_pos",
+        object_ids=[object_id],
+        object_scales=[1.0],
+        tactile=dict(backend="raycast"),
+    )
+
+
+@pytest.fixture(scope="module")
+def light():
+    e = _make(LIGHT_BOX)
+    yield e
+    e.close()
+
+
+class Beside(AnalyticPlanner):
+    """The analytic grasp moved 10 cm along its closing direction: both fingers close on air."""
+
+    def plan(self, depth, intrinsic, cam2world) -> Grasp:
+        g = super().plan(depth, intrinsic, cam2world)
+        shift = 0.10 * torch.stack([torch.cos(g.yaw), torch.sin(g.yaw), torch.zeros_like(g.yaw)], dim=1)
+        return Grasp(g.center + shift, g.yaw, g.height, g.width, g.quality)
+
+
+def test_centred_grasp_on_a_light_box_succeeds(light):
+    r = run_grasp_episode(light, [1], AnalyticPlanner())
+    assert r.reject_reason == [""]
+    assert r.label.tolist() == [True]
+    s = r.sample
+    assert (s[keys.PAD_FORCE] >= 2.0).all()
+    # the fingers stopped on the box's 30 mm faces
+    assert float(s[keys.GRIPPER_WIDTH][0]) == pytest.approx(0.030, abs=0.003)
+    assert s[keys.LABEL].tolist() == [1] and s[keys.OBJECT_ID].tolist() == [LIGHT_BOX]
+    assert set(r.timings) == {"reset", "plan", "approach", "close", "sense", "lift"}
+    info = light.unwrapped.evaluate()
+    assert float(info["grip_rise"][0]) > 0.15
+    assert float(info["obj_rise"][0]) >= 0.8 * float(info["grip_rise"][0])
+
+
+def test_sample_has_every_dataset_key(light):
+    r = run_grasp_episode(light, [2], AnalyticPlanner())
+    wanted = {
+        keys.SIDE_RGB,
+        keys.SIDE_DEPTH,
+        keys.TACTILE_LEFT_RGB,
+        keys.TACTILE_RIGHT_RGB,
+        keys.TACTILE_LEFT_DEFORMATION,
+        keys.TACTILE_RIGHT_DEFORMATION,
+        keys.PAD_FORCE,
+        keys.GRIPPER_WIDTH,
+        keys.GRASP,
+        keys.OBJECT_POSE,
+        keys.OBJECT_ID,
+        keys.MESH_SOURCE,
+        keys.SCALE,
+        keys.SEED,
+        keys.LABEL,
+    }
+    assert set(r.sample) == wanted
+    assert all(len(v) == 1 for v in r.sample.values())
+    assert r.sample[keys.SIDE_RGB].dtype == np.uint8 and r.sample[keys.SIDE_DEPTH].dtype == np.float32
+    assert r.sample[keys.GRASP].shape == (1, 6) and r.sample[keys.OBJECT_POSE].shape == (1, 7)
+
+
+def test_seeded_episodes_are_reproducible(light):
+    pert = GraspPerturbation(position_std=0.01, yaw_std=0.3, height_std=0.005, seed=3)
+    a = run_grasp_episode(light, [7], AnalyticPlanner(), pert)
+    run_grasp_episode(light, [8], AnalyticPlanner(), pert)  # something else in between
+    b = run_grasp_episode(light, [7], AnalyticPlanner(), pert)
+    assert a.reject_reason == b.reject_reason and a.label.tolist() == b.label.tolist()
+    for k in (keys.GRASP, keys.OBJECT_POSE, keys.PAD_FORCE, keys.GRIPPER_WIDTH, keys.SIDE_DEPTH):
+        np.testing.assert_allclose(a.sample[k], b.sample[k], atol=1e-5, err_msg=k)
+
+
+def test_grasp_beside_the_object_is_rejected_as_missed(light):
+    r = run_grasp_episode(light, [1], Beside())
+    assert r.reject_reason == [keys.REJECT_MISSED]
+    assert (r.sample[keys.PAD_FORCE] < 0.2).all()
+    assert r.label.tolist() == [False]
+
+
+def test_weak_grasp_on_a_heavy_box_slips():
+    e = _make(HEAVY_BOX)
+    try:
+        r = run_grasp_episode(e, [1], AnalyticPlanner(), config=EpisodeConfig(hold_force=2.5))
+        info = e.unwrapped.evaluate()
+    finally:
+        e.close()
+    assert (r.sample[keys.PAD_FORCE] >= 2.0).all()  # a valid 2 N grasp...
+    assert r.label.tolist() == [False]  # ...that does not hold 1.5 kg
+    assert float(info["obj_rise"][0]) < 0.5 * float(info["grip_rise"][0])
+
+
+def test_controller_needs_joint_position_control():
+    e = gym.make(
+        "TactileGraspStability-v1",
+        obs_mode="none",
+        control_mode="pd_ee_delta_pose",
+        object_ids=[LIGHT_BOX],
+        object_scales=[1.0],
+        tactile=dict(backend="raycast"),
+    )
+    try:
+        with pytest.raises(ValueError, match="pd_joint_pos"):
+            run_grasp_episode(e, [0], AnalyticPlanner())
+    finally:
+        e.close()
+
+
+def test_yaw_of_the_executed_grasp_matches_the_box():
+    # the planner's closing direction is the box's short side: perpendicular to its long (60 mm) x axis
+    e = _make("box:80x30x50@0.1")
+    try:
+        r = run_grasp_episode(e, [4], AnalyticPlanner())
+        q = r.sample[keys.OBJECT_POSE][0, 3:]
+    finally:
+        e.close()
+    box_yaw = 2 * math.atan2(q[3], q[0])
+    d = (r.sample[keys.GRASP][0, 3] - (box_yaw + math.pi / 2) + math.pi / 2) % math.pi - math.pi / 2
+    assert abs(d) < math.radians(5)
+    assert r.label.tolist() == [True]

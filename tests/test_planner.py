@@ -1,0 +1,137 @@
+"""Grasp planners on analytic depth images (no simulator)."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from maniskill_tactile.grasp.ggcnn import GGCNN, GGCNNPlanner, best_pixel, post_process, prepare_depth
+from maniskill_tactile.grasp.planner import AnalyticPlanner, Grasp, GraspPerturbation, deproject, wrap_yaw
+
+CAM_H = 0.65  # camera height above the table, m
+F_PX = 362.0
+
+
+def _camera(size=300):
+    k = torch.tensor([[F_PX, 0, size / 2], [0, F_PX, size / 2], [0, 0, 1.0]])
+    # OpenCV camera looking straight down: x_cam = -y_world, y_cam = -x_world, z_cam = -z_world
+    c2w = torch.eye(4)
+    c2w[:3, :3] = torch.tensor([[0.0, -1, 0], [-1, 0, 0], [0, 0, -1]])
+    c2w[2, 3] = CAM_H
+    return k[None], c2w[None]
+
+
+def _box_depth(center, yaw, length, width, height, size=300):
+    """Depth of a table (z=0) with a box (footprint length x width, rotated by yaw) seen from the camera."""
+    k, c2w = _camera(size)
+    table = deproject(torch.full((1, size, size), CAM_H), k, c2w)[0]  # where each pixel ray meets z = 0
+    # rays are near-vertical; intersect each with the box top plane instead where its footprint covers it
+    top = deproject(torch.full((1, size, size), CAM_H - height), k, c2w)[0]
+    rel = top[..., :2] - torch.tensor(center)
+    c, s = math.cos(yaw), math.sin(yaw)
+    u = rel[..., 0] * c + rel[..., 1] * s
+    v = -rel[..., 0] * s + rel[..., 1] * c
+    inside = (u.abs() <= length / 2) & (v.abs() <= width / 2)
+    depth = torch.where(inside, torch.full_like(u, CAM_H - height), torch.full_like(u, CAM_H))
+    assert torch.allclose(table[..., 2], torch.zeros(size, size), atol=1e-5)
+    return depth[None], k, c2w
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.4, -1.1, 1.4])
+def test_analytic_planner_closes_across_the_narrow_axis(yaw):
+    depth, k, c2w = _box_depth((0.03, -0.05), yaw, length=0.10, width=0.04, height=0.06)
+    g = AnalyticPlanner(stride=1).plan(depth, k, c2w)
+    expected = wrap_yaw(torch.tensor([yaw + math.pi / 2]))
+    err = torch.remainder(g.yaw - expected + math.pi / 2, math.pi) - math.pi / 2
+    assert abs(float(err)) < math.radians(3)
+    assert torch.allclose(g.center[0, :2], torch.tensor([0.03, -0.05]), atol=0.003)
+    # measured width = the box's 4 cm (to a pixel) + the planner's margin
+    assert float(g.width) == pytest.approx(0.04 + AnalyticPlanner.width_margin, abs=0.004)
+    assert float(g.height) == pytest.approx(0.06, abs=1e-4)
+    assert float(g.center[0, 2]) == pytest.approx(0.06 - AnalyticPlanner.grasp_depth, abs=1e-4)
+    assert 0.0 < float(g.quality) <= 1.0
+
+
+def test_analytic_planner_strided_matches_full_resolution():
+    depth, k, c2w = _box_depth((-0.02, 0.04), 0.7, length=0.09, width=0.05, height=0.03)
+    full, strided = (
+        AnalyticPlanner(stride=1).plan(depth, k, c2w),
+        AnalyticPlanner(stride=2).plan(depth, k, c2w),
+    )
+    assert torch.allclose(full.center, strided.center, atol=0.002)
+    assert float(full.yaw - strided.yaw) == pytest.approx(0.0, abs=math.radians(2))
+
+
+def test_analytic_planner_is_batched_and_flags_empty_scenes():
+    box, k, c2w = _box_depth((0.0, 0.0), 0.0, 0.08, 0.03, 0.05)
+    empty = torch.full_like(box, CAM_H)
+    g = AnalyticPlanner().plan(torch.cat([box, empty]), k.repeat(2, 1, 1), c2w.repeat(2, 1, 1))
+    assert g.center.shape == (2, 3) and g.yaw.shape == (2,)
+    assert float(g.quality[0]) > 0 and float(g.quality[1]) == 0.0
+
+
+def test_perturbation_is_seeded_per_attempt():
+    g = Grasp(
+        torch.zeros(3, 3) + 0.05,
+        torch.zeros(3),
+        torch.full((3,), 0.06),
+        torch.full((3,), 0.05),
+        torch.ones(3),
+    )
+    p = GraspPerturbation(position_std=0.01, yaw_std=0.3, height_std=0.005, seed=7)
+    a, b = p.apply(g, [1, 2, 3]), p.apply(g, [1, 2, 3])
+    assert torch.equal(a.center, b.center) and torch.equal(a.yaw, b.yaw)
+    c = p.apply(g, [3, 2, 1])  # attempt 3 gets the same draw wherever it sits in the batch
+    assert torch.equal(c.center[0], a.center[2])
+    assert not torch.equal(a.center[0], a.center[1])
+    assert (a.center[:, 2] >= p.min_tcp_z).all()
+
+
+def test_ggcnn_maps_have_the_input_shape():
+    net = GGCNN()
+    outs = net(torch.randn(2, 1, 300, 300))
+    assert [tuple(o.shape) for o in outs] == [(2, 1, 300, 300)] * 4
+
+
+def test_post_processing_picks_the_quality_argmax():
+    q = torch.zeros(2, 1, 300, 300)
+    q[0, 0, 40, 250] = 5.0
+    q[1, 0, 200, 10] = 5.0
+    angle = torch.full_like(q, 0.3)
+    qf, ang, width = post_process(q, torch.cos(2 * angle), torch.sin(2 * angle), torch.full_like(q, 0.2))
+    r, c = best_pixel(qf)
+    assert r.tolist() == [40, 200] and c.tolist() == [250, 10]
+    assert torch.allclose(ang[:, 100, 100], torch.tensor(0.3), atol=1e-5)
+    assert torch.allclose(width[:, 100, 100], torch.tensor(0.2 * 150), atol=1e-3)
+
+
+def test_ggcnn_planner_grasps_at_its_best_pixel(tmp_path):
+    torch.manual_seed(0)
+    path = tmp_path / "ggcnn.pt"
+    torch.save(GGCNN().state_dict(), path)
+    planner = GGCNNPlanner(path)
+    depth, k, c2w = _box_depth((0.0, 0.0), 0.3, 0.08, 0.04, 0.05)
+    q, _, _, (r0, c0) = planner.maps(depth)
+    r, c = best_pixel(q)
+    g = planner.plan(depth, k, c2w)
+    expected = deproject(depth, k, c2w)[0, int(r) + r0, int(c) + c0]
+    assert torch.allclose(g.center[0, :2], expected[:2], atol=1e-6)
+    assert 0.0 <= float(g.width) <= planner.max_opening
+
+
+def test_ggcnn_weights_must_exist_and_match(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        GGCNNPlanner(tmp_path / "missing.pt")
+    torch.save({"foo": torch.zeros(1)}, tmp_path / "bad.pt")
+    with pytest.raises(ValueError):
+        GGCNNPlanner(tmp_path / "bad.pt")
+
+
+def test_prepare_depth_fills_holes_and_centres():
+    d = torch.full((1, 320, 310), 0.6)
+    d[0, 100, 100] = 0.0
+    x, origin = prepare_depth(d)
+    assert x.shape == (1, 1, 300, 300) and origin == (10, 5)
+    assert torch.allclose(x, torch.zeros_like(x), atol=1e-6)
+    assert np.isfinite(x.numpy()).all()
