@@ -1,0 +1,13 @@
+_target_: lightning_module.data.GraspDataModule
+root: ${oc.env:MST_DATASET,data/dataset}  # a v1 dataset folder (docs/dataset_format.md)
+modalities: ${modality.modalities}
+touch_source: rgb     # rgb | deformation
+n_samples: null       # known-object budget N (null = all), drawn stratified by object + label
+fold: 0
+n_folds: 3
+test_fraction: 0.2    # fold k tests on the k-th of 1/test_fraction stratified parts
+split_seed: 0         # the same for every modality set, so they share splits
+batch_size: 32
+num_workers: 4
+norm_samples: 256
+pin_memory: false

@@ -1,0 +1,3 @@
+# D: side depth
+name: depth
+modalities: [depth]

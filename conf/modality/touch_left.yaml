@@ -1,0 +1,3 @@
+# T(L): left tactile
+name: touch_left
+modalities: [touch_left]

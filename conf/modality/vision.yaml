@@ -1,0 +1,3 @@
+# V: side RGB
+name: vision
+modalities: [vision]

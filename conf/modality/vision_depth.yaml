@@ -1,0 +1,3 @@
+# V+D
+name: vision_depth
+modalities: [depth, vision]

@@ -1,0 +1,26 @@
+# python -m lightning_module.train [group=option ...] [key=value ...]  (see docs/training.md)
+defaults:
+  - data: default
+  - modality: vision_depth_touch_both
+  - model: resnet18_fusion
+  - trainer: default
+  - _self_
+  - experiment: null
+
+seed: 0              # training seed (init, shuffling); splits use data.split_seed
+image_size: 224      # square side the trunks see; 64 / 112 for CPU runs
+torch_threads: null  # e.g. 2 on a shared CPU
+output_dir: ${hydra:runtime.output_dir}
+logger:
+  tensorboard: false  # CSV logs are always written
+checkpoint:
+  weights_only: true  # no optimizer state: ~45 MB per trunk
+
+hydra:
+  run:
+    dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S}_${modality.name}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${modality.name}/n${data.n_samples}/fold${data.fold}
+  job:
+    chdir: false

@@ -1,0 +1,12 @@
+_target_: pytorch_lightning.Trainer
+default_root_dir: ${output_dir}
+max_epochs: 10
+accelerator: auto
+devices: 1
+precision: 32-true
+log_every_n_steps: 10
+check_val_every_n_epoch: 1
+enable_progress_bar: true
+enable_model_summary: true
+fast_dev_run: false
+deterministic: false

@@ -1,0 +1,214 @@
+"""The grasp-stability DataModule: index.csv + HDF5 shards (docs/dataset_format.md) -> batches of raw tensors.
+
+Batches hold the *raw* images (uint8 RGB as [B,3,H,W], float32 metres as [B,1,H,W]) keyed by modality, plus
+``label`` [B] float, ``object_id`` (list of str) and ``sample_id`` [B]. Resizing and normalisation happen in the
+model (``model.Preprocess``) so training, evaluation and ``GraspStabilityPredictor`` share one code path and the
+checkpoint carries the statistics. HDF5 files are opened lazily in each DataLoader worker, never loaded whole.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytorch_lightning as pl
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from maniskill_tactile import keys
+
+from .folds import budget_indices, fold_splits
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+TOUCH_SOURCES = ("rgb", "deformation")
+
+
+def dataset_keys(modalities, touch_source: str = "rgb") -> dict[str, str]:
+    """The HDF5 dataset each modality reads, e.g. {"touch_left": "tactile_left_rgb"}."""
+    if touch_source not in TOUCH_SOURCES:
+        raise ValueError(f"touch_source must be one of {TOUCH_SOURCES}, got {touch_source!r}")
+    table = {
+        keys.VISION: keys.SIDE_RGB,
+        keys.DEPTH_MODALITY: keys.SIDE_DEPTH,
+        keys.TOUCH_LEFT: keys.TACTILE_LEFT_RGB if touch_source == "rgb" else keys.TACTILE_LEFT_DEFORMATION,
+        keys.TOUCH_RIGHT: keys.TACTILE_RIGHT_RGB if touch_source == "rgb" else keys.TACTILE_RIGHT_DEFORMATION,
+    }
+    return {m: table[m] for m in check_modalities(modalities)}
+
+
+def check_modalities(modalities) -> list[str]:
+    """Validated modality list in the fixed (sorted) order every component uses."""
+    mods = list(modalities)
+    bad = [m for m in mods if m not in keys.MODALITIES]
+    if bad or not mods or len(set(mods)) != len(mods):
+        raise ValueError(f"modalities must be a non-empty list of distinct names from {keys.MODALITIES}, got {mods}")
+    return sorted(mods)
+
+
+def to_chw(arr: np.ndarray) -> torch.Tensor:
+    """HWC uint8 -> CHW uint8; HW float metres -> 1HW float32 (batched inputs keep their leading dim)."""
+    t = torch.as_tensor(arr)
+    if t.dtype == torch.uint8:
+        return t.movedim(-1, -3).contiguous()
+    return t.to(torch.float32).unsqueeze(-3)
+
+
+class GraspDataset(Dataset):
+    """Rows of ``index`` (a DataFrame with keys.INDEX_COLUMNS) read from the shards under ``root``."""
+
+    def __init__(self, root: str | Path, index: pd.DataFrame, keys_by_modality: dict[str, str]):
+        self.root = Path(root)
+        self.index = index.reset_index(drop=True)
+        self.keys = keys_by_modality
+        self._files: dict[str, h5py.File] = {}
+        self._pid = None
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def _file(self, shard: str) -> h5py.File:
+        if self._pid != os.getpid():  # a forked worker must not share its parent's HDF5 handles
+            self._files, self._pid = {}, os.getpid()
+        if shard not in self._files:
+            self._files[shard] = h5py.File(self.root / shard, "r")
+        return self._files[shard]
+
+    def __getstate__(self):
+        return {**self.__dict__, "_files": {}, "_pid": None}
+
+    def raw(self, i: int) -> dict[str, np.ndarray]:
+        r = self.index.iloc[i]
+        f = self._file(r["shard"])
+        return {m: f[k][int(r["row"])] for m, k in self.keys.items()}
+
+    def __getitem__(self, i: int) -> dict:
+        r = self.index.iloc[i]
+        item = {m: to_chw(a) for m, a in self.raw(i).items()}
+        item.update(label=torch.tensor(float(r["label"])), object_id=str(r["object_id"]),
+                    sample_id=int(r["sample_id"]))
+        return item
+
+
+def read_index(root: str | Path) -> pd.DataFrame:
+    """index.csv of a v1 dataset, validated against its shards (complete, right version, rows in range)."""
+    root = Path(root)
+    path = root / "index.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: expected a dataset folder in the v1 layout (docs/dataset_format.md)")
+    index = pd.read_csv(path)
+    missing = [c for c in keys.INDEX_COLUMNS if c not in index.columns]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing}; expected {list(keys.INDEX_COLUMNS)}")
+    if index["sample_id"].duplicated().any():
+        raise ValueError(f"{path}: sample_id is not unique")
+    bad_split = set(index["split"]) - {"known", "unknown"}
+    if bad_split:
+        raise ValueError(f"{path}: split must be 'known' or 'unknown', found {sorted(bad_split)}")
+    for shard, rows in index.groupby("shard")["row"]:
+        sp = root / shard
+        if not sp.is_file():
+            raise FileNotFoundError(f"{path} names shard {shard}, but {sp} does not exist")
+        with h5py.File(sp, "r") as f:
+            if f.attrs.get("format_version") != FORMAT_VERSION or not f.attrs.get("complete", False):
+                raise ValueError(f"{sp}: expected attrs format_version={FORMAT_VERSION} and complete=True, got "
+                                 f"{dict(f.attrs)}")
+            if rows.max() >= int(f.attrs["rows"]) or rows.min() < 0:
+                raise ValueError(f"{sp}: index.csv rows {rows.min()}..{rows.max()} outside 0..{f.attrs['rows'] - 1}")
+    return index
+
+
+class GraspDataModule(pl.LightningDataModule):
+    """Known-object budget + fold split (``folds``), the unknown-object set, normalisation statistics.
+
+    Args:
+        root: dataset folder (v1 layout).
+        modalities: subset of keys.MODALITIES; the same list configures the model.
+        touch_source: "rgb" (tactile image) or "deformation" (metres) for the touch modalities.
+        n_samples: known-object sample budget N (None = all).
+        fold, n_folds, test_fraction: which fold of the protocol in ``folds.fold_splits``.
+        split_seed: seeds budget and folds; keep it fixed across modality sets so they share splits.
+        norm_samples: training samples used to estimate per-modality, per-channel mean/std.
+    """
+
+    def __init__(self, root: str, modalities, touch_source: str = "rgb", n_samples: int | None = None,
+                 fold: int = 0, n_folds: int = 3, test_fraction: float = 0.2, split_seed: int = 0,
+                 batch_size: int = 32, num_workers: int = 0, norm_samples: int = 256, pin_memory: bool = False):
+        super().__init__()
+        self.root = Path(root)
+        self.modalities = check_modalities(modalities)
+        self.keys = dataset_keys(self.modalities, touch_source)
+        self.touch_source = touch_source
+        self.n_samples, self.fold, self.n_folds = n_samples, fold, n_folds
+        self.test_fraction, self.split_seed = test_fraction, split_seed
+        self.batch_size, self.num_workers, self.pin_memory = batch_size, num_workers, pin_memory
+        self.norm_samples = norm_samples
+        self.train_set = self.test_set = self.unknown_set = None
+        if not 0 <= fold < n_folds:
+            raise ValueError(f"fold={fold} must be in 0..{n_folds - 1}")
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.train_set is not None:
+            return  # idempotent: train() calls it before the Trainer does
+        index = read_index(self.root)
+        known = index[index["split"] == "known"].reset_index(drop=True)
+        unknown = index[index["split"] == "unknown"].reset_index(drop=True)
+        if known.empty:
+            raise ValueError(f"{self.root}/index.csv has no known-object samples")
+        budget = known.iloc[budget_indices(known["object_id"], known["label"], self.n_samples, self.split_seed)]
+        budget = budget.reset_index(drop=True)
+        train_idx, test_idx = fold_splits(budget["object_id"], budget["label"], self.n_folds, self.test_fraction,
+                                          self.split_seed)[self.fold]
+        self.train_set = GraspDataset(self.root, budget.iloc[train_idx], self.keys)
+        self.test_set = GraspDataset(self.root, budget.iloc[test_idx], self.keys)
+        self.unknown_set = GraspDataset(self.root, unknown, self.keys) if len(unknown) else None
+        with h5py.File(self.root / index["shard"].iloc[0], "r") as f:
+            absent = [k for k in self.keys.values() if k not in f]
+            if absent:
+                raise ValueError(f"{self.root / index['shard'].iloc[0]}: datasets {absent} needed by modalities "
+                                 f"{self.modalities} (touch_source={self.touch_source!r}) are missing")
+        self.norm_stats = self._norm_stats()
+        log.info("data: %d known (budget %d: train %d / test %d, fold %d/%d), %d unknown samples", len(known),
+                 len(budget), len(self.train_set), len(self.test_set), self.fold, self.n_folds, len(unknown))
+
+    @property
+    def in_channels(self) -> dict[str, int]:
+        return {m: 3 if k.endswith("_rgb") else 1 for m, k in self.keys.items()}
+
+    def _norm_stats(self) -> dict[str, dict[str, list[float]]]:
+        """Per-channel mean/std of each modality over up to ``norm_samples`` training rows (seeded), in the units
+        the model sees after ``Preprocess`` scales uint8 to [0, 1]."""
+        rng = np.random.default_rng(self.split_seed)
+        pick = rng.permutation(len(self.train_set))[: self.norm_samples]
+        acc = {m: [] for m in self.modalities}
+        for i in pick:
+            for m, a in self.train_set.raw(int(i)).items():
+                x = to_chw(a).float()
+                acc[m].append(x / 255.0 if a.dtype == np.uint8 else x)
+        stats = {}
+        for m, xs in acc.items():
+            x = torch.stack(xs).transpose(0, 1).reshape(xs[0].shape[0], -1)
+            stats[m] = {"mean": x.mean(1).tolist(), "std": x.std(1).clamp_min(1e-6).tolist()}
+        return stats
+
+    def _loader(self, ds, shuffle: bool) -> DataLoader:
+        return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, num_workers=self.num_workers,
+                          pin_memory=self.pin_memory, persistent_workers=self.num_workers > 0)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader(self.train_set, shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        # watched only: the final epoch is evaluated, nothing is selected on it (see docs/training.md)
+        return self._loader(self.test_set, shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader(self.test_set, shuffle=False)
+
+    def unknown_dataloader(self) -> DataLoader | None:
+        return None if self.unknown_set is None else self._loader(self.unknown_set, shuffle=False)

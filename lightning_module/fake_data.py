@@ -1,0 +1,171 @@
+"""A small generated dataset in exactly the v1 layout of docs/dataset_format.md, with a learnable signal.
+
+Tests, the CPU demo and the benchmark use it; the real collector writes the same layout. The signal (when
+``signal=True``): a successful grasp has a larger, deeper tactile contact patch, a brighter side image and a
+nearer object in the side depth image, so every modality carries information about the label. With
+``signal=False`` the images are independent of the label (chance-level sanity checks).
+
+CLI: ``python -m lightning_module.fake_data OUT_DIR --n-samples 400``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from maniskill_tactile import keys
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+DEFAULT_KNOWN = ("002_master_chef_can", "005_tomato_soup_can", "008_pudding_box", "037_scissors")
+DEFAULT_UNKNOWN = ("009_gelatin_box",)
+
+
+def _disc(h: int, w: int, cy: float, cx: float, r: float) -> np.ndarray:
+    """Indentation profile of a spherical-cap contact patch: 1 at the centre, 0 outside radius ``r`` (pixels)."""
+    yy, xx = np.mgrid[0:h, 0:w]
+    d2 = ((yy - cy) ** 2 + (xx - cx) ** 2) / max(r, 1e-6) ** 2
+    return np.clip(1.0 - d2, 0.0, None).astype(np.float32)
+
+
+def _sample(rng: np.random.Generator, label: int, obj_idx: int, side_size, tactile_size, signal: bool,
+            flip: float) -> dict:
+    s = float(label) if signal else float(rng.integers(0, 2))  # the feature the images encode
+    if rng.random() < flip:  # images that show the other outcome: no model can be perfect
+        s = 1.0 - s
+    sh, sw = side_size
+    th, tw = tactile_size
+    # side camera: noisy table, an object blob whose colour depends on the object, brightness on the label
+    base = 70 + 60 * s + rng.normal(0, 10)
+    rgb = np.clip(rng.normal(base, 12, size=(sh, sw, 3)), 0, 255)
+    blob = _disc(sh, sw, sh * rng.uniform(0.35, 0.65), sw * rng.uniform(0.35, 0.65), sh * rng.uniform(0.15, 0.25))
+    colour = np.array([(obj_idx * 67) % 256, (obj_idx * 131 + 80) % 256, (obj_idx * 29 + 160) % 256], np.float32)
+    rgb = np.where(blob[..., None] > 0, colour, rgb)
+    depth = np.full((sh, sw), 0.55, np.float32) + rng.normal(0, 0.002, (sh, sw)).astype(np.float32)
+    depth -= blob * (0.04 + 0.04 * s)
+    out = {keys.SIDE_RGB: rgb.astype(np.uint8), keys.SIDE_DEPTH: depth.astype(np.float32)}
+    for side, rgb_key, def_key in (
+        ("l", keys.TACTILE_LEFT_RGB, keys.TACTILE_LEFT_DEFORMATION),
+        ("r", keys.TACTILE_RIGHT_RGB, keys.TACTILE_RIGHT_DEFORMATION),
+    ):
+        r = th * (0.12 + 0.14 * s + rng.uniform(-0.03, 0.03))
+        prof = _disc(th, tw, th * rng.uniform(0.35, 0.65), tw * rng.uniform(0.35, 0.65), r)
+        deform = prof * (0.0004 + 0.0004 * s)  # metres; > 1e-4 m inside the patch, like a real >= 2 N contact
+        gy, gx = np.gradient(prof)
+        trgb = np.stack([120 + 300 * gx, 120 + 300 * gy, 120 + 150 * prof], -1) + rng.normal(0, 7, (th, tw, 3))
+        out[rgb_key] = np.clip(trgb, 0, 255).astype(np.uint8)
+        out[def_key] = deform.astype(np.float32)
+    return out
+
+
+def _write_shard(path: Path, rows: list[dict], meta: pd.DataFrame) -> None:
+    """Write one shard as ``*.h5.tmp`` and rename it into place (the format's completeness rule)."""
+    tmp = path.with_name(path.name + ".tmp")
+    n = len(rows)
+    str_dt = h5py.string_dtype("utf-8")
+    with h5py.File(tmp, "w") as f:
+        for key in keys.IMAGE_KEYS:
+            arr = np.stack([r[key] for r in rows])
+            f.create_dataset(key, data=arr, chunks=(1, *arr.shape[1:]), compression="gzip", compression_opts=1)
+        f.create_dataset(keys.PAD_FORCE, data=np.asarray(meta["pad_force"].tolist(), np.float32))
+        f.create_dataset(keys.GRIPPER_WIDTH, data=meta["gripper_width"].to_numpy(np.float32))
+        f.create_dataset(keys.GRASP, data=np.asarray(meta["grasp"].tolist(), np.float32))
+        f.create_dataset(keys.OBJECT_POSE, data=np.asarray(meta["object_pose"].tolist(), np.float32))
+        f.create_dataset(keys.OBJECT_ID, data=meta["object_id"].tolist(), dtype=str_dt)
+        f.create_dataset(keys.MESH_SOURCE, data=["proxy"] * n, dtype=str_dt)
+        f.create_dataset(keys.SCALE, data=meta["scale"].to_numpy(np.float32))
+        f.create_dataset(keys.SEED, data=meta["seed"].to_numpy(np.int64))
+        f.create_dataset(keys.LABEL, data=meta["label"].to_numpy(np.uint8))
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["rows"] = n
+        f.attrs["complete"] = True
+    os.replace(tmp, path)
+
+
+def make_fake_dataset(
+    root: str | Path,
+    n_samples: int = 120,
+    object_ids: tuple[str, ...] = DEFAULT_KNOWN,
+    unknown_ids: tuple[str, ...] = DEFAULT_UNKNOWN,
+    n_unknown: int | None = None,
+    side_size: tuple[int, int] = (64, 64),
+    tactile_size: tuple[int, int] = (160, 120),
+    rows_per_shard: int = 50,
+    seed: int = 0,
+    signal: bool = True,
+    flip: float = 0.1,
+) -> Path:
+    """Write ``n_samples`` known-object samples (+ ``n_unknown``, default n_samples // 5, of ``unknown_ids``) to
+    ``root`` in the v1 layout: ``shards/w00-XXXXX.h5``, ``index.csv``, ``rejected.csv``, ``README.md``,
+    ``selection/``. Each object gets its own success rate (0.3-0.8) so stratification by object+label matters;
+    a fraction ``flip`` of the samples show the other label's features (the best accuracy is ~1 - flip).
+    Returns ``root``."""
+    root = Path(root)
+    (root / "shards").mkdir(parents=True, exist_ok=True)
+    (root / "selection").mkdir(exist_ok=True)
+    rng = np.random.default_rng(seed)
+    n_unknown = n_samples // 5 if n_unknown is None else n_unknown
+    all_ids = list(object_ids) + list(unknown_ids)
+    rates = {o: 0.3 + 0.5 * (i % 5) / 4 for i, o in enumerate(all_ids)}
+    objs = [object_ids[i % len(object_ids)] for i in range(n_samples)]
+    if unknown_ids:
+        objs += [unknown_ids[i % len(unknown_ids)] for i in range(n_unknown)]
+    meta = pd.DataFrame({"object_id": objs})
+    meta["split"] = ["known" if o in object_ids else "unknown" for o in objs]
+    meta["label"] = [int(rng.random() < rates[o]) for o in objs]
+    meta["scale"] = 0.8
+    meta["seed"] = seed * 1_000_003 + np.arange(len(meta))
+    meta["pad_force"] = [list(rng.uniform(2.0, 6.0, 2)) for _ in objs]
+    meta["gripper_width"] = rng.uniform(0.02, 0.07, len(meta)).astype(np.float32)
+    meta["grasp"] = [[*rng.uniform(-0.1, 0.1, 2), 0.03, rng.uniform(-np.pi, np.pi), 0.05, 1.0] for _ in objs]
+    meta["object_pose"] = [[*rng.uniform(-0.1, 0.1, 2), 0.03, 1.0, 0.0, 0.0, 0.0] for _ in objs]
+    meta = meta.sample(frac=1.0, random_state=seed).reset_index(drop=True)  # interleave objects across shards
+    index_rows = []
+    for start in range(0, len(meta), rows_per_shard):
+        part = meta.iloc[start : start + rows_per_shard]
+        shard = f"shards/w00-{start // rows_per_shard:05d}.h5"
+        rows = [
+            _sample(rng, int(r.label), all_ids.index(r.object_id), side_size, tactile_size, signal, flip)
+            for r in part.itertuples()
+        ]
+        _write_shard(root / shard, rows, part)
+        for j, r in enumerate(part.itertuples()):
+            index_rows.append(dict(sample_id=start + j, object_id=r.object_id, scale=r.scale, label=r.label,
+                                   shard=shard, row=j, seed=r.seed, split=r.split))
+    pd.DataFrame(index_rows, columns=list(keys.INDEX_COLUMNS)).to_csv(root / "index.csv", index=False)
+    rej = pd.DataFrame({"object_id": all_ids, "scale": 0.8, "seed": -1 - np.arange(len(all_ids)),
+                        "reason": [keys.REJECT_REASONS[i % len(keys.REJECT_REASONS)] for i in range(len(all_ids))]})
+    rej.to_csv(root / "rejected.csv", index=False)
+    (root / "selection" / "scales.yaml").write_text("".join(f"{o}: 0.8\n" for o in all_ids))
+    (root / "README.md").write_text(
+        f"# Fake grasp-stability dataset (format v{FORMAT_VERSION})\n\nGenerated by "
+        f"`lightning_module.fake_data.make_fake_dataset` (seed={seed}, signal={signal}, flip={flip}); {n_samples} known + "
+        f"{n_unknown} unknown samples; side {side_size}, tactile {tactile_size}. Not simulated data.\n"
+    )
+    log.info("fake dataset: %d samples in %s", len(meta), root)
+    return root
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("root", type=Path)
+    p.add_argument("--n-samples", type=int, default=400)
+    p.add_argument("--side-size", type=int, nargs=2, default=(64, 64), metavar=("H", "W"))
+    p.add_argument("--tactile-size", type=int, nargs=2, default=(160, 120), metavar=("H", "W"))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-signal", action="store_true")
+    a = p.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    make_fake_dataset(a.root, a.n_samples, side_size=tuple(a.side_size), tactile_size=tuple(a.tactile_size),
+                      seed=a.seed, signal=not a.no_signal)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,54 @@
+"""Evaluation metrics of one run from (probability, label, object id) arrays; schema in docs/training.md."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torchmetrics.functional.classification import binary_auroc
+
+
+def binary_metrics(prob, label, threshold: float = 0.5) -> dict:
+    """acc, balanced_acc (mean of TPR and TNR over the classes present), auroc (None with one class), n,
+    and the confusion counts."""
+    p = np.asarray(prob, dtype=np.float64)
+    y = np.asarray(label).astype(int)
+    pred = (p >= threshold).astype(int)
+    tp, fp = int(((pred == 1) & (y == 1)).sum()), int(((pred == 1) & (y == 0)).sum())
+    tn, fn = int(((pred == 0) & (y == 0)).sum()), int(((pred == 0) & (y == 1)).sum())
+    n = len(y)
+    rates = [tp / (tp + fn)] if tp + fn else []
+    rates += [tn / (tn + fp)] if tn + fp else []
+    auroc = None
+    if 0 < y.sum() < n:
+        auroc = float(binary_auroc(torch.as_tensor(p), torch.as_tensor(y)))
+    return {
+        "acc": (tp + tn) / n if n else None,
+        "balanced_acc": float(np.mean(rates)) if rates else None,
+        "auroc": auroc,
+        "n": n,
+        "confusion": {"tp": tp, "fp": fp, "tn": tn, "fn": fn},
+    }
+
+
+def per_object(prob, label, object_id, threshold: float = 0.5) -> dict[str, dict]:
+    """{object_id: {"acc", "n"}}, objects sorted."""
+    p, y, o = np.asarray(prob), np.asarray(label).astype(int), np.asarray(object_id).astype(str)
+    out = {}
+    for obj in sorted(set(o)):
+        m = o == obj
+        out[obj] = {"acc": float(((p[m] >= threshold).astype(int) == y[m]).mean()), "n": int(m.sum())}
+    return out
+
+
+def flatten(d: dict, prefix: str = "") -> dict:
+    """{"test": {"acc": x}} -> {"test.acc": x}; lists joined with '+', None kept as empty."""
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        elif isinstance(v, (list, tuple)):
+            out[key] = "+".join(map(str, v))
+        else:
+            out[key] = v
+    return out

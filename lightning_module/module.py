@@ -1,0 +1,86 @@
+"""The LightningModule: FusionNet + BCEWithLogitsLoss + Adam; `/`-namespaced torchmetrics; predictions for eval."""
+
+from __future__ import annotations
+
+import pytorch_lightning as pl
+import torch
+from torch import nn
+from torchmetrics.classification import BinaryAccuracy, BinaryAUROC
+
+from .data import check_modalities
+from .model import BatchAugment, FusionNet
+
+
+class GraspStabilityModule(pl.LightningModule):
+    """Grasp success from the modalities of one modality set.
+
+    Everything needed to rebuild the network at inference (modalities, channels, image size, normalisation,
+    touch source) is a hyper-parameter, so it is stored in every checkpoint.
+
+    Args:
+        modalities: list from the ``modality`` config group (the DataModule gets the same list).
+        in_channels: {modality: channels} of the raw inputs (``GraspDataModule.in_channels``).
+        norm: {modality: {"mean": [...], "std": [...]}} (``GraspDataModule.norm_stats``).
+        image_size: square side fed to the trunks.
+        touch_source: "rgb" | "deformation", recorded so the predictor asks for the right dataset keys.
+        depth_replicate: feed 1-channel inputs as 3 replicated channels instead of a 1-channel first conv.
+        lr, weight_decay: Adam.
+        hidden_dim, dropout: the MLP head.
+        pretrained: optional local ResNet-18 state dict for every trunk (never downloaded).
+        augment: BatchAugment kwargs (hflip, shift, brightness, contrast); all 0 = off, as in the paper.
+    """
+
+    def __init__(self, modalities, in_channels: dict, norm: dict, image_size: int = 224, touch_source: str = "rgb",
+                 depth_replicate: bool = False, lr: float = 5e-4, weight_decay: float = 0.0, hidden_dim: int = 256,
+                 dropout: float = 0.0, pretrained: str | None = None, augment: dict | None = None):
+        super().__init__()
+        modalities = check_modalities(modalities)
+        self.save_hyperparameters({
+            "modalities": modalities, "in_channels": dict(in_channels), "norm": {m: dict(v) for m, v in norm.items()},
+            "image_size": int(image_size), "touch_source": touch_source, "depth_replicate": bool(depth_replicate),
+            "lr": lr, "weight_decay": weight_decay, "hidden_dim": hidden_dim, "dropout": dropout,
+            "pretrained": pretrained, "augment": dict(augment or {}),
+        })
+        self.net = FusionNet(modalities, in_channels, image_size, norm, replicate_1ch=depth_replicate,
+                             hidden_dim=hidden_dim, dropout=dropout, pretrained=pretrained)
+        self.augment = BatchAugment(**(augment or {}))
+        self.loss_fn = nn.BCEWithLogitsLoss()
+        self.train_acc = BinaryAccuracy()
+        self.val_acc = BinaryAccuracy()
+        self.val_auroc = BinaryAUROC()
+
+    @property
+    def modalities(self) -> list[str]:
+        return self.net.modalities
+
+    def forward(self, batch: dict) -> torch.Tensor:
+        return self.net(batch)
+
+    def model_step(self, batch: dict, train: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        aug = self.augment if (train and self.augment.active) else None
+        logits = self.net(batch, augment=aug)
+        y = batch["label"].float()
+        return self.loss_fn(logits, y), logits, y
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        loss, logits, y = self.model_step(batch, train=True)
+        self.train_acc(logits, y.int())
+        self.log("train/loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=len(y))
+        self.log("train/acc", self.train_acc, on_step=False, on_epoch=True, prog_bar=True, batch_size=len(y))
+        return loss
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        loss, logits, y = self.model_step(batch)
+        self.val_acc(logits, y.int())
+        self.val_auroc(logits, y.int())
+        self.log("val/loss", loss, prog_bar=True, batch_size=len(y))
+        self.log("val/acc", self.val_acc, prog_bar=True, batch_size=len(y))
+        self.log("val/auroc", self.val_auroc, batch_size=len(y))
+
+    def predict_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> dict:
+        prob = torch.sigmoid(self.net(batch))
+        return {"prob": prob.cpu(), "label": batch["label"].cpu(), "object_id": list(batch["object_id"]),
+                "sample_id": batch["sample_id"].cpu()}
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)

@@ -1,0 +1,101 @@
+"""Inference: grasp-success probabilities from a trained checkpoint, for dataset rows or live observations.
+
+    predictor = GraspStabilityPredictor.from_checkpoint("outputs/.../checkpoints/model.ckpt")
+    p = predictor.predict({"side_rgb": rgb_uint8_bhw3, "tactile_left_rgb": ..., "tactile_right_rgb": ...})  # [B]
+    p = predictor.predict(obs)  # obs from the env: obs["sensor_data"]["tactile_left"]["rgb"], ...
+
+The checkpoint carries the modalities, touch source, normalisation statistics and image size; the inputs go
+through the same ``Preprocess`` as in training. A modality the model needs but the input lacks raises.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from maniskill_tactile import keys
+
+from .data import dataset_keys
+from .module import GraspStabilityModule
+
+# live observation (sensor, field) -> dataset key
+OBS_TO_DATASET = {
+    (keys.SIDE_CAMERA, keys.RGB): keys.SIDE_RGB,
+    (keys.SIDE_CAMERA, keys.DEPTH): keys.SIDE_DEPTH,
+    (keys.TACTILE_LEFT, keys.RGB): keys.TACTILE_LEFT_RGB,
+    (keys.TACTILE_RIGHT, keys.RGB): keys.TACTILE_RIGHT_RGB,
+    (keys.TACTILE_LEFT, keys.DEFORMATION): keys.TACTILE_LEFT_DEFORMATION,
+    (keys.TACTILE_RIGHT, keys.DEFORMATION): keys.TACTILE_RIGHT_DEFORMATION,
+}
+
+
+def obs_to_dataset_batch(obs: dict) -> dict:
+    """Env observation dict (``obs["sensor_data"][sensor][field]``) -> {dataset key: array} for what is present."""
+    sensors = obs["sensor_data"]
+    return {dk: sensors[s][f] for (s, f), dk in OBS_TO_DATASET.items() if s in sensors and f in sensors[s]}
+
+
+def _image_tensor(key: str, arr) -> torch.Tensor:
+    """HWC uint8 RGB or HW metres (optionally HW1; integer depth = ManiSkill millimetres) -> [B,C,H,W]."""
+    t = torch.as_tensor(np.asarray(arr) if not isinstance(arr, torch.Tensor) else arr)
+    if key.endswith("_rgb"):
+        if t.dtype != torch.uint8 or t.shape[-1] != 3 or t.ndim not in (3, 4):
+            raise ValueError(f"{key}: expected uint8 [B,H,W,3] or [H,W,3], got {t.dtype} {tuple(t.shape)}")
+        t = t if t.ndim == 4 else t[None]
+        return t.movedim(-1, 1).contiguous()
+    if t.ndim == 4 and t.shape[-1] == 1:
+        t = t[..., 0]
+    if t.ndim not in (2, 3):
+        raise ValueError(f"{key}: expected [B,H,W] (or [B,H,W,1], [H,W]) metres, got {tuple(t.shape)}")
+    if not torch.is_floating_point(t):
+        t = t.float() / 1000.0  # ManiSkill camera depth comes as int16 millimetres
+    t = t if t.ndim == 3 else t[None]
+    return t.float()[:, None]
+
+
+class GraspStabilityPredictor:
+    """Wraps a trained ``GraspStabilityModule`` for inference on raw arrays."""
+
+    def __init__(self, module: GraspStabilityModule, device: str | torch.device | None = None):
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.module = module.to(self.device).eval()
+        hp = module.hparams
+        self.modalities: list[str] = list(module.modalities)
+        self.touch_source: str = hp.touch_source
+        self.image_size: int = hp.image_size
+        self.dataset_keys: dict[str, str] = dataset_keys(self.modalities, self.touch_source)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None) -> GraspStabilityPredictor:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"checkpoint {path} not found")
+        # pretrained=None: the trained weights are in the checkpoint; don't look for the init file again
+        module = GraspStabilityModule.load_from_checkpoint(path, map_location="cpu", pretrained=None)
+        return cls(module, device)
+
+    def to_model_batch(self, batch: dict) -> dict[str, torch.Tensor]:
+        """{dataset key: HWC/HW array} or an env observation -> {modality: [B,C,H,W] tensor} on the device."""
+        if "sensor_data" in batch:
+            batch = obs_to_dataset_batch(batch)
+        out = {}
+        for m, key in self.dataset_keys.items():
+            if key not in batch:
+                hint = ""
+                other = dataset_keys([m], "deformation" if self.touch_source == "rgb" else "rgb")[m]
+                if other != key and other in batch:
+                    hint = f" (got {other!r}: this model was trained with touch_source={self.touch_source!r})"
+                raise KeyError(f"input lacks {key!r} for modality {m!r}{hint}; the checkpoint needs "
+                               f"{sorted(self.dataset_keys.values())}, got {sorted(batch)}")
+            out[m] = _image_tensor(key, batch[key]).to(self.device)
+        sizes = {m: t.shape[0] for m, t in out.items()}
+        if len(set(sizes.values())) != 1:
+            raise ValueError(f"inputs disagree on the batch size: {sizes}")
+        return out
+
+    @torch.no_grad()
+    def predict(self, batch: dict) -> np.ndarray:
+        """Success probabilities, float32 [B]."""
+        return torch.sigmoid(self.module(self.to_model_batch(batch))).float().cpu().numpy()

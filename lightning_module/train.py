@@ -1,0 +1,119 @@
+"""Train and evaluate one grasp-stability model: ``train(cfg) -> metrics``; Hydra entry point below.
+
+    python -m lightning_module.train data.root=DATASET modality=vision_touch_both
+    python -m lightning_module.train -m experiment=paper_ablation data.root=DATASET   # 9 x 4 x 3 runs
+
+Each run writes into its Hydra output dir: ``metrics.json`` / ``metrics.csv`` (schema in docs/training.md),
+``predictions.csv``, ``checkpoints/model.ckpt`` (last epoch) and the Lightning CSV logs under ``csv/``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import hydra
+import pandas as pd
+import pytorch_lightning as pl
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from pytorch_lightning.callbacks import ModelCheckpoint
+from pytorch_lightning.loggers import CSVLogger
+
+from .data import GraspDataModule
+from .metrics import binary_metrics, flatten, per_object
+from .module import GraspStabilityModule
+
+log = logging.getLogger(__name__)
+
+
+def predict(trainer: pl.Trainer, module: GraspStabilityModule, loader) -> pd.DataFrame:
+    """sample_id, object_id, label, prob for every sample of ``loader``."""
+    out = trainer.predict(module, dataloaders=loader)
+    return pd.DataFrame({
+        "sample_id": torch.cat([o["sample_id"] for o in out]).numpy(),
+        "object_id": [oid for o in out for oid in o["object_id"]],
+        "label": torch.cat([o["label"] for o in out]).numpy().astype(int),
+        "prob": torch.cat([o["prob"] for o in out]).float().numpy(),
+    })
+
+
+def evaluate(pred: pd.DataFrame) -> tuple[dict, dict, dict]:
+    """(summary {acc, balanced_acc, auroc, n}, confusion, per_object) of one prediction table."""
+    m = binary_metrics(pred["prob"], pred["label"])
+    confusion = m.pop("confusion")
+    return m, confusion, per_object(pred["prob"], pred["label"], pred["object_id"])
+
+
+def train(cfg: DictConfig) -> dict:
+    """Fit on the fold's training split, evaluate the last epoch on its test split and the unknown objects."""
+    t0 = time.time()
+    out = Path(cfg.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if cfg.get("torch_threads"):
+        torch.set_num_threads(int(cfg.torch_threads))
+    pl.seed_everything(cfg.seed, workers=True)
+    modalities = list(cfg.modality.modalities)
+    dm: GraspDataModule = instantiate(cfg.data, modalities=modalities, _convert_="all")
+    dm.setup("fit")  # the model needs the training split's normalisation statistics
+    module: GraspStabilityModule = instantiate(cfg.model, in_channels=dm.in_channels, norm=dm.norm_stats,
+                                               _convert_="all")
+    loggers = [CSVLogger(out, name="csv", version="")]
+    if cfg.logger.tensorboard:
+        from pytorch_lightning.loggers import TensorBoardLogger
+
+        loggers.append(TensorBoardLogger(out, name="tensorboard", version=""))
+    ckpt_dir = out / "checkpoints"
+    ckpt = ModelCheckpoint(dirpath=ckpt_dir, filename="model", monitor=None, save_top_k=1,
+                           save_weights_only=cfg.checkpoint.weights_only, enable_version_counter=False)
+    trainer: pl.Trainer = instantiate(cfg.trainer, logger=loggers, callbacks=[ckpt])
+    trainer.fit(module, datamodule=dm)
+    ckpt_path = ckpt_dir / "model.ckpt"
+    if not ckpt_path.is_file():  # fast_dev_run disables checkpoint callbacks; keep the artefact anyway
+        trainer.save_checkpoint(ckpt_path, weights_only=cfg.checkpoint.weights_only)
+
+    test_pred = predict(trainer, module, dm.test_dataloader()).assign(split="known")
+    test, confusion, test_objects = evaluate(test_pred)
+    unknown, preds = None, [test_pred]
+    if dm.unknown_set is not None:
+        unk_pred = predict(trainer, module, dm.unknown_dataloader()).assign(split="unknown")
+        u, u_conf, u_objects = evaluate(unk_pred)
+        unknown = {**u, "per_object": u_objects, "confusion": u_conf}
+        preds.append(unk_pred)
+    metrics = {
+        "modality": cfg.modality.name, "modalities": module.modalities, "touch_source": dm.touch_source,
+        "n_samples": len(dm.train_set) + len(dm.test_set), "fold": dm.fold, "n_folds": dm.n_folds,
+        "seed": int(cfg.seed), "split_seed": dm.split_seed, "image_size": module.hparams.image_size,
+        "epochs": trainer.current_epoch, "n_train": len(dm.train_set),
+        "test": test, "per_object": test_objects, "unknown": unknown, "confusion": confusion,
+        "checkpoint": str(ckpt_path), "dataset": str(dm.root), "wall_s": round(time.time() - t0, 1),
+    }
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    pd.DataFrame([flatten(metrics)]).to_csv(out / "metrics.csv", index=False)
+    pd.concat(preds).to_csv(out / "predictions.csv", index=False)
+    _summary(metrics)
+    return metrics
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None else f"{100 * v:.1f}%"
+
+
+def _summary(m: dict) -> None:
+    t, u = m["test"], m["unknown"]
+    log.info("%s | N=%d fold=%d | test acc %s bal %s auroc %s (n=%d) | unknown acc %s | %.0fs -> %s",
+             m["modality"], m["n_samples"], m["fold"], _fmt(t["acc"]), _fmt(t["balanced_acc"]), _fmt(t["auroc"]),
+             t["n"], _fmt(u["acc"]) if u else "n/a", m["wall_s"], Path(m["checkpoint"]).parent.parent)
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="train")
+def main(cfg: DictConfig) -> float:
+    log.debug("config:\n%s", OmegaConf.to_yaml(cfg))
+    return train(cfg)["test"]["acc"]
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,91 @@
+"""GraspStabilityPredictor: checkpoint round trip, live-observation adapter, clear errors on wrong inputs."""
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from lightning_module.fake_data import make_fake_dataset
+from lightning_module.module import GraspStabilityModule
+from lightning_module.predictor import GraspStabilityPredictor
+from lightning_module.train import train
+from maniskill_tactile import keys
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    root = make_fake_dataset(tmp_path_factory.mktemp("ds"), n_samples=40, n_unknown=0, side_size=(32, 32),
+                             tactile_size=(40, 30), rows_per_shard=20)
+    out = tmp_path_factory.mktemp("run")
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("train", overrides=[
+            f"data.root={root}", f"output_dir={out}", "modality=vision_depth", "image_size=32",
+            "data.batch_size=6", "data.num_workers=0", "data.norm_samples=8", "trainer.fast_dev_run=true",
+            "trainer.accelerator=cpu", "trainer.enable_progress_bar=false"])
+    m = train(cfg)
+    return root, Path(m["checkpoint"]), pd.read_csv(out / "predictions.csv")
+
+
+def _rows(root, sample_ids):
+    """The dataset-key arrays (HWC uint8 / HW metres) of ``sample_ids``, read straight from the shards."""
+    index = pd.read_csv(root / "index.csv").set_index("sample_id").loc[sample_ids]
+    out = {keys.SIDE_RGB: [], keys.SIDE_DEPTH: []}
+    for r in index.itertuples():
+        with h5py.File(root / r.shard, "r") as f:
+            for k in out:
+                out[k].append(f[k][r.row])
+    return {k: np.stack(v) for k, v in out.items()}
+
+
+def test_checkpoint_round_trip_identical_predictions(run):
+    root, ckpt, pred = run
+    p = GraspStabilityPredictor.from_checkpoint(ckpt, device="cpu")
+    assert p.modalities == ["depth", "vision"] and p.image_size == 32 and p.touch_source == "rgb"
+    batch = _rows(root, pred["sample_id"].tolist())
+    probs = p.predict(batch)
+    assert probs.shape == (len(pred),) and probs.dtype == np.float32
+    np.testing.assert_allclose(probs, pred["prob"].to_numpy(), atol=1e-5)  # the in-memory model's output
+    np.testing.assert_array_equal(GraspStabilityPredictor.from_checkpoint(ckpt, "cpu").predict(batch), probs)
+    one = p.predict({k: v[0] for k, v in batch.items()})  # a single unbatched sample
+    np.testing.assert_allclose(one, probs[:1], atol=1e-5)
+
+
+def test_live_observation_adapter(run):
+    root, ckpt, pred = run
+    p = GraspStabilityPredictor.from_checkpoint(ckpt, device="cpu")
+    batch = _rows(root, pred["sample_id"].tolist()[:3])
+    obs = {"sensor_data": {keys.SIDE_CAMERA: {keys.RGB: torch.from_numpy(batch[keys.SIDE_RGB]),
+                                               keys.DEPTH: torch.from_numpy(batch[keys.SIDE_DEPTH])[..., None]}},
+           "extra": {}}
+    np.testing.assert_allclose(p.predict(obs), p.predict(batch), atol=1e-6)
+
+
+def test_missing_or_wrong_modality_raises(run):
+    root, ckpt, pred = run
+    p = GraspStabilityPredictor.from_checkpoint(ckpt, device="cpu")
+    batch = _rows(root, pred["sample_id"].tolist()[:2])
+    with pytest.raises(KeyError, match="side_depth"):
+        p.predict({keys.SIDE_RGB: batch[keys.SIDE_RGB]})
+    with pytest.raises(KeyError, match="side_rgb"):
+        p.predict({keys.TACTILE_LEFT_RGB: np.zeros((2, 40, 30, 3), np.uint8), keys.SIDE_DEPTH: batch[keys.SIDE_DEPTH]})
+    with pytest.raises(ValueError, match="uint8"):
+        p.predict({**batch, keys.SIDE_RGB: batch[keys.SIDE_RGB].astype(np.float32)})
+    with pytest.raises(ValueError, match="batch size"):
+        p.predict({**batch, keys.SIDE_DEPTH: batch[keys.SIDE_DEPTH][:1]})
+    with pytest.raises(FileNotFoundError):
+        GraspStabilityPredictor.from_checkpoint(ckpt.parent / "nope.ckpt")
+
+
+def test_touch_source_mismatch_is_named():
+    norm = {"touch_left": {"mean": [0.0], "std": [1e-3]}}
+    module = GraspStabilityModule(["touch_left"], {"touch_left": 1}, norm, image_size=32, touch_source="deformation")
+    p = GraspStabilityPredictor(module, device="cpu")
+    with pytest.raises(KeyError, match="touch_source='deformation'"):
+        p.predict({keys.TACTILE_LEFT_RGB: np.zeros((1, 40, 30, 3), np.uint8)})
+    assert p.predict({keys.TACTILE_LEFT_DEFORMATION: np.zeros((2, 40, 30), np.float32)}).shape == (2,)

@@ -1,0 +1,154 @@
+"""The trainer on a tiny generated dataset: fast_dev_run for all nine modality sets, the DataModule's splits,
+config composition of the ablation, and that an optimiser step on the model reduces the loss."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from lightning_module.data import GraspDataModule, read_index
+from lightning_module.fake_data import make_fake_dataset
+from lightning_module.train import train
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+MODALITY_SETS = {
+    "vision": ["vision"],
+    "depth": ["depth"],
+    "touch_left": ["touch_left"],
+    "touch_both": ["touch_left", "touch_right"],
+    "vision_depth": ["depth", "vision"],
+    "vision_touch_left": ["touch_left", "vision"],
+    "vision_touch_both": ["touch_left", "touch_right", "vision"],
+    "depth_touch_both": ["depth", "touch_left", "touch_right"],
+    "vision_depth_touch_both": ["depth", "touch_left", "touch_right", "vision"],
+}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return make_fake_dataset(tmp_path_factory.mktemp("ds"), n_samples=60, n_unknown=10, side_size=(32, 32),
+                             tactile_size=(40, 30), rows_per_shard=25)
+
+
+def _cfg(overrides, **kw):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("train", overrides=overrides, **kw)
+
+
+def _tiny_overrides(root, out, *extra):
+    return [f"data.root={root}", f"output_dir={out}", "image_size=32", "data.batch_size=4", "data.num_workers=0",
+            "data.norm_samples=8", "trainer.fast_dev_run=true", "trainer.accelerator=cpu",
+            "trainer.enable_progress_bar=false", "trainer.enable_model_summary=false", *extra]
+
+
+# one set also exercises the options: deformation maps as touch, depth replicated to 3 channels
+OPTIONS = {"depth_touch_both": ["data.touch_source=deformation", "model.depth_replicate=true"]}
+
+
+@pytest.mark.parametrize("name", list(MODALITY_SETS))
+def test_fast_dev_run_every_modality_set(tiny, tmp_path, name):
+    m = train(_cfg(_tiny_overrides(tiny, tmp_path, f"modality={name}", *OPTIONS.get(name, []))))
+    assert m["modality"] == name and m["modalities"] == MODALITY_SETS[name]
+    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+    for field in ("modality", "modalities", "n_samples", "fold", "seed", "test", "per_object", "unknown", "confusion"):
+        assert field in on_disk, field
+    assert set(on_disk["test"]) >= {"acc", "balanced_acc", "auroc", "n"}
+    assert set(on_disk["unknown"]) >= {"acc", "balanced_acc", "auroc", "n", "per_object"}
+    assert on_disk["n_samples"] == 60 and on_disk["test"]["n"] == 4  # fast_dev_run: one batch
+    assert sum(on_disk["confusion"].values()) == on_disk["test"]["n"]
+    assert (tmp_path / "metrics.csv").read_text().splitlines()[0].count("test.acc") == 1
+    hp = torch.load(m["checkpoint"], map_location="cpu", weights_only=False)["hyper_parameters"]
+    assert hp["modalities"] == MODALITY_SETS[name] and hp["image_size"] == 32
+    if name in OPTIONS:
+        assert m["touch_source"] == "deformation" and hp["depth_replicate"]
+        assert hp["in_channels"] == {"depth": 1, "touch_left": 1, "touch_right": 1}
+
+
+def test_datamodule_splits(tiny):
+    dm = GraspDataModule(tiny, ["touch_left", "vision"], n_samples=40, fold=1, split_seed=3, batch_size=8)
+    dm.setup()
+    index = read_index(tiny)
+    train_ids = set(dm.train_set.index["sample_id"])
+    test_ids = set(dm.test_set.index["sample_id"])
+    known = set(index.loc[index["split"] == "known", "sample_id"])
+    assert not train_ids & test_ids and len(train_ids) == 32 and len(test_ids) == 8
+    assert train_ids | test_ids <= known
+    assert set(dm.unknown_set.index["object_id"]) == set(index.loc[index["split"] == "unknown", "object_id"])
+    assert dm.in_channels == {"touch_left": 3, "vision": 3}
+    stats = dm.norm_stats["vision"]
+    assert len(stats["mean"]) == 3 and all(0 < s for s in stats["std"])
+    batch = next(iter(dm.test_dataloader()))
+    assert batch["vision"].shape == (8, 3, 32, 32) and batch["vision"].dtype == torch.uint8
+    assert batch["touch_left"].shape == (8, 3, 40, 30) and batch["label"].shape == (8,)
+
+
+def test_workers_open_hdf5_lazily_and_read_the_same(tiny):
+    def first_batch(workers):
+        dm = GraspDataModule(tiny, ["depth"], batch_size=6, num_workers=workers)
+        dm.setup()
+        return next(iter(dm.test_dataloader()))
+
+    a, b = first_batch(0), first_batch(2)
+    assert torch.equal(a["depth"], b["depth"]) and a["object_id"] == b["object_id"]
+
+
+def test_missing_dataset_fields_are_named(tiny, tmp_path):
+    (tmp_path / "index.csv").write_text("sample_id,object_id\n0,a\n")
+    with pytest.raises(ValueError, match="missing columns"):
+        read_index(tmp_path)
+    with pytest.raises(FileNotFoundError, match="index.csv"):
+        read_index(tmp_path / "nope")
+
+
+def test_paper_ablation_lists_9x4x3_jobs():
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    cfg = _cfg(["experiment=paper_ablation"], return_hydra_config=True)
+    params = cfg.hydra.sweeper.params
+    parsed = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
+    jobs = [tuple(job) for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
+    assert len(jobs) == 9 * 4 * 3 == len(set(jobs))
+    assert {j[0].split("=")[1] for j in jobs} == set(MODALITY_SETS)
+    assert {j[1] for j in jobs} == {f"data.n_samples={n}" for n in (1000, 2500, 5000, 10000)}
+    assert cfg.image_size == 224 and cfg.trainer.max_epochs == 10
+    assert cfg.model.lr == 5e-4 and cfg.data.batch_size == 32 and cfg.data.n_folds == 3
+
+
+@pytest.mark.parametrize("name", list(MODALITY_SETS))
+def test_one_modality_list_drives_data_and_model(name):
+    cfg = _cfg(["experiment=paper_ablation", f"modality={name}"])
+    assert list(cfg.data.modalities) == list(cfg.model.modalities) == MODALITY_SETS[name]
+
+
+def test_optimiser_step_reduces_loss(tiny):
+    from lightning_module.module import GraspStabilityModule
+
+    torch.manual_seed(0)
+    dm = GraspDataModule(tiny, ["touch_left"], batch_size=16, norm_samples=16)
+    dm.setup()
+    module = GraspStabilityModule(["touch_left"], dm.in_channels, dm.norm_stats, image_size=32)
+    batch = next(iter(dm.train_dataloader()))
+    opt = module.configure_optimizers()
+    losses = []
+    for _ in range(8):
+        loss = module.model_step(batch, train=True)[0]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert np.isfinite(losses).all() and losses[-1] < 0.5 * losses[0]
+
+
+@pytest.mark.slow
+def test_training_learns_the_fake_signal(tmp_path):
+    root = make_fake_dataset(tmp_path / "ds", n_samples=300, n_unknown=40, side_size=(32, 32),
+                             tactile_size=(40, 30))
+    over = [f"data.root={root}", f"output_dir={tmp_path / 'run'}", "image_size=32", "modality=touch_left",
+            "data.num_workers=0", "trainer.max_epochs=6", "trainer.accelerator=cpu",
+            "trainer.enable_progress_bar=false"]
+    m = train(_cfg(over))
+    assert m["test"]["acc"] > 0.7 and m["test"]["auroc"] > 0.75
