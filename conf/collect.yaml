@@ -6,7 +6,7 @@ defaults:
 
 out: data/${hydra:runtime.choices.objects}  # dataset folder (relative to the working directory)
 stage: all          # all | select | collect | merge  (all = select + collect, then merge when num_shards == 1)
-num_samples: 10000  # global budget on index.csv rows (null = no budget)
+num_samples: 10000  # budget on known-split samples (paper: 20 x 500); unknown objects on top (null = none)
 workers: 1          # processes on this machine (each its own env); objects are the tasks
 shard: 0            # this job's part of the objects when many jobs (machines) share the work ...
 num_shards: 1       # ... objects[shard::num_shards]; then run stage=merge once
@@ -44,7 +44,7 @@ attempt:
   ycb_root: ${objects.ycb_root}
   env:                  # extra gym.make kwargs
     obs_mode: none      # the episode renders its cameras itself, once per attempt
-    control_mode: pd_ee_pose
+    control_mode: pd_joint_pos  # what run_grasp_episode drives
     side_camera_size: 224
   planner:
     _target_: maniskill_tactile.grasp.planner.AnalyticPlanner

@@ -83,9 +83,11 @@ def test_plan_balance_unknown_rule_fixed_split_and_budget():
     assert (plans["c"].successes, plans["c"].failures) == (500, 0)
     fixed = plan_balance(counts, max_per_object=500, split={"b": "known", "c": "unknown"})
     assert [fixed[o].split for o in "abc"] == ["known", "known", "unknown"]
-    budget = plan_balance(counts, max_per_object=500, num_samples=900)
-    assert sum(p.total for p in budget.values()) <= 900
-    assert budget["b"].total == 300 and budget["a"].total == budget["c"].total == 300  # water filling
+    budget = plan_balance({**counts, "d": (350, 250)}, max_per_object=500, num_samples=900)
+    known = [budget[o].total for o in "acd"]
+    assert sum(known) <= 900 and known == [300, 300, 300]  # water filling over the known objects
+    assert budget["b"].total == 300 and budget["b"].split == "unknown"  # held-out objects are not budgeted
+    assert (budget["d"].successes, budget["d"].failures) == (150, 150)
     with pytest.raises(ValueError, match="known"):
         plan_balance(counts, split={"a": "train"})
 

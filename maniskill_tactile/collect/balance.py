@@ -6,8 +6,9 @@ Rules, in order:
    the rest (700 valid with 200 successes -> 200 successes + 300 failures);
 3. an object with fewer than ``unknown_below`` valid attempts becomes an "unknown" (held-out) object, unless the
    split is fixed by the config;
-4. a global ``num_samples`` budget: a common per-object cap is lowered (water filling) until the total fits, and
-   each object is re-balanced at its new size.
+4. a global ``num_samples`` budget on the known objects (the paper's 10,000 = 20 known objects x 500; its unknown
+   objects are a held-out test set on top): a common per-object cap is lowered (water filling) until the known
+   total fits, and each object is re-balanced at its new size.
 Which rows are taken is deterministic: the earliest attempts of each class.
 """
 
@@ -73,23 +74,23 @@ def plan_balance(
 
     ``split`` fixes known/unknown per object (objects missing from it default to "known"); without it, objects
     with fewer than ``unknown_below`` (default ``max_per_object``) valid attempts are "unknown". The
-    ``num_samples`` budget applies to all objects together.
+    ``num_samples`` budget applies to the known objects together.
     """
     unknown_below = max_per_object if unknown_below is None else unknown_below
     for obj, s in (split or {}).items():
         if s not in (KNOWN, UNKNOWN):
             raise ValueError(f"balance split of {obj!r} must be 'known' or 'unknown', got {s!r}")
     sizes = {o: min(max_per_object, s + f) for o, (s, f) in counts.items()}
-    cap = budget_cap(list(sizes.values()), num_samples)
+    if split is not None:
+        which = {o: split.get(o, KNOWN) for o in counts}
+    else:
+        which = {o: UNKNOWN if s + f < unknown_below else KNOWN for o, (s, f) in counts.items()}
+    cap = budget_cap([sizes[o] for o in counts if which[o] == KNOWN], num_samples)
     plans = {}
     for obj, (s, f) in counts.items():
-        n = sizes[obj] if cap is None else min(sizes[obj], cap)
+        n = sizes[obj] if cap is None or which[obj] == UNKNOWN else min(sizes[obj], cap)
         n_s, n_f = balanced_counts(s, f, n)
-        if split is not None:
-            which = split.get(obj, KNOWN)
-        else:
-            which = UNKNOWN if s + f < unknown_below else KNOWN
-        plans[obj] = ObjectPlan(obj, s + f, s, n_s, n_f, which)
+        plans[obj] = ObjectPlan(obj, s + f, s, n_s, n_f, which[obj])
     return plans
 
 
