@@ -65,6 +65,15 @@ def test_penetration_does_not_deepen_the_print():
     assert torch.allclose(deformation, torch.full_like(deformation, CFG.indentation(2.0)))
 
 
+def test_a_sunk_sphere_keeps_its_print_shape():
+    radius, force = 0.02, 4.0
+    depth = CFG.indentation(force)
+    touching = model.deformation_from_distance(sphere_distance(radius), torch.tensor([force]), CFG)
+    sunk = model.deformation_from_distance(sphere_distance(radius, gap=-0.0007), torch.tensor([force]), CFG)
+    assert torch.allclose(sunk, touching, atol=1e-7)  # penetration is part of the indentation, not a plateau
+    assert sunk.max().item() == pytest.approx(depth, rel=1e-3)
+
+
 def test_deformation_grows_monotonically_with_force_and_saturates():
     distance = sphere_distance(0.015).repeat(7, 1, 1)
     forces = torch.tensor([0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 50.0])

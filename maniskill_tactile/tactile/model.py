@@ -25,8 +25,10 @@ def deformation_from_distance(
     """How far the gel is pushed in, ``[N, H, W]`` metres.
 
     TACTO's idea: the object is moved towards the sensor by the calibrated indentation ``cfg.indentation(F)``, and
-    the gel takes the shape of whatever then lies behind its surface. Negative distances (the rigid solver lets
-    objects sink a little into the gel) are clamped to 0 so penetration does not deepen the print.
+    the gel takes the shape of whatever then lies behind its surface. The rigid solver lets objects sink a little
+    into the gel; that penetration is counted as part of the indentation (each map is re-zeroed at its deepest
+    point when that lies behind the surface), so the print is never deeper than the calibration and keeps the
+    object's shape instead of a flat plateau.
 
     Args:
         distance: ``[N, H, W]`` metres from the undeformed gel surface (``inf`` = nothing there).
@@ -38,7 +40,9 @@ def deformation_from_distance(
     if force.shape[0] != distance.shape[0]:
         raise ValueError(f"force has {force.shape[0]} entries for {distance.shape[0]} distance maps")
     depth = cfg.indentation(force)[:, None, None]
-    distance = torch.nan_to_num(distance, nan=math.inf).clamp(min=0.0)
+    distance = torch.nan_to_num(distance, nan=math.inf)
+    sunk = distance.flatten(1).amin(dim=1).clamp(max=0.0)  # [N] <= 0: how deep the solver let it penetrate
+    distance = distance - sunk[:, None, None]
     return (depth - distance).clamp(min=0.0)
 
 

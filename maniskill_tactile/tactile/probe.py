@@ -43,7 +43,8 @@ class TactileProbeEnv(BaseEnv):
 
     @property
     def _default_sensor_configs(self):
-        pose = sapien_utils.look_at(eye=[0.35, 0.25, 0.35], target=[0.0, 0.0, 0.12])
+        # looks at the pads at GRASP_QPOS (fingertips around (0.105, 0, 0.52) in the world)
+        pose = sapien_utils.look_at(eye=[0.26, 0.13, 0.58], target=[0.105, 0.0, 0.515])
         return [CameraConfig(keys.SIDE_CAMERA, pose, 320, 240, np.pi / 3, 0.01, 10, shader_pack="default")]
 
     def _load_agent(self, options: dict):

@@ -154,7 +154,7 @@ class TactileSensor:
             out[side] = torch.where(keep, distance, torch.full_like(distance, torch.inf))
         return out
 
-    def _raycast_distance(self, object_actor) -> dict[str, torch.Tensor]:
+    def _raycast_distance(self, object_actor, max_distance: dict[str, float]) -> dict[str, torch.Tensor]:
         if object_actor is None or self._meshes is None:
             raise ValueError("the raycast backend needs object_actor in capture() and set_object_meshes() first")
         obj_pose = object_actor.pose.to_transformation_matrix().cpu().numpy()
@@ -165,12 +165,13 @@ class TactileSensor:
             for b, mesh in enumerate(self._meshes):
                 rel = np.linalg.solve(pad_pose[b], obj_pose[b])  # object -> pad frame
                 verts = pad_to_image(mesh.vertices @ rel[:3, :3].T + rel[:3, 3], side)
-                maps.append(self._raycast_one(verts, mesh.faces))
+                maps.append(self._raycast_one(verts, mesh.faces, max_distance[side]))
             out[side] = torch.from_numpy(np.stack(maps)).to(self.device)
         return out
 
-    def _raycast_one(self, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
-        """Distance map ``[H, W]`` float32 of one mesh already in the image frame (z = distance from the gel)."""
+    def _raycast_one(self, verts: np.ndarray, faces: np.ndarray, max_distance: float) -> np.ndarray:
+        """Distance map ``[H, W]`` float32 of one mesh already in the image frame (z = distance from the gel),
+        ``inf`` beyond ``max_distance``."""
         cfg = self.cfg
         out = np.full((cfg.height, cfg.width), np.inf, dtype=np.float32)
         half_w, half_h = cfg.width * cfg.pixel_size / 2, cfg.height * cfg.pixel_size / 2
@@ -179,7 +180,7 @@ class TactileSensor:
         # only the triangles that reach into the sensing slab in front of the gel can be hit
         sel = (
             (hi[:, 0] >= -half_w) & (lo[:, 0] <= half_w) & (hi[:, 1] >= -half_h) & (lo[:, 1] <= half_h)
-            & (hi[:, 2] >= -cfg.camera_offset) & (lo[:, 2] <= cfg.depth_range)
+            & (hi[:, 2] >= -cfg.camera_offset) & (lo[:, 2] <= max_distance)
         )
         if not sel.any():
             return out
@@ -197,15 +198,21 @@ class TactileSensor:
         mesh_construction.TriangleMesh(scene, np.ascontiguousarray(tri[sel], dtype=np.float32))
         hit = scene.run(origins, directions, output=1)
         dist = hit["tfar"].astype(np.float64) - cfg.camera_offset
-        ok = (hit["primID"] >= 0) & (dist <= cfg.depth_range)
+        ok = (hit["primID"] >= 0) & (dist <= max_distance)
         out[r0:r1, c0:c1] = np.where(ok, dist, np.inf).reshape(r1 - r0, c1 - c0)
         return out
 
     # ------------------------------------------------------------------------------------------ capture
-    def distance_maps(self, object_actor=None) -> dict[str, torch.Tensor]:
-        """``{side: [B, H, W] float32}`` metres from each undeformed gel surface to the object (inf = none)."""
+    def distance_maps(self, object_actor=None, max_distance: dict[str, float] | None = None) -> dict[str, torch.Tensor]:
+        """``{side: [B, H, W] float32}`` metres from each undeformed gel surface to the object (inf = none).
+
+        ``max_distance`` (per side, m; default ``cfg.depth_range``) lets the ray caster skip everything farther away:
+        ``capture`` passes the calibrated indentation, beyond which nothing can press the gel.
+        """
         if self.cfg.backend == "raycast":
-            return self._raycast_distance(object_actor)
+            limits = {side: self.cfg.depth_range for side in SIDES}
+            limits.update(max_distance or {})
+            return self._raycast_distance(object_actor, limits)
         return self._camera_distance(object_actor)
 
     def capture(self, forces: torch.Tensor, object_actor=None) -> dict[str, dict[str, torch.Tensor]]:
@@ -220,7 +227,9 @@ class TactileSensor:
             ``{keys.TACTILE_LEFT: {keys.RGB: [B,H,W,3] uint8, keys.DEFORMATION: [B,H,W] float32 m}, keys.TACTILE_RIGHT: ...}``
         """
         forces = torch.as_tensor(forces, dtype=torch.float32, device=self.device).reshape(-1, 2)
-        distances = self.distance_maps(object_actor)
+        # nothing farther than the deepest calibrated indentation of the batch can touch the gel
+        reach = {side: float(self.cfg.indentation(forces[:, i]).max()) if len(forces) else 0.0 for i, side in enumerate(SIDES)}
+        distances = self.distance_maps(object_actor, reach)
         obs = {}
         for i, side in enumerate(SIDES):
             deformation = model.deformation_from_distance(distances[side].float(), forces[:, i], self.cfg)
