@@ -56,8 +56,10 @@ def train(cfg: DictConfig) -> dict:
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
     pl.seed_everything(cfg.seed, workers=True)
-    modalities = list(cfg.modality.modalities)
-    dm: GraspDataModule = instantiate(cfg.data, modalities=modalities, _convert_="all")
+    if sorted(cfg.data.modalities) != sorted(cfg.model.modalities):
+        raise ValueError(f"data.modalities {list(cfg.data.modalities)} != model.modalities "
+                         f"{list(cfg.model.modalities)}: both should interpolate ${{modality.modalities}}")
+    dm: GraspDataModule = instantiate(cfg.data, _convert_="all")
     dm.setup("fit")  # the model needs the training split's normalisation statistics
     module: GraspStabilityModule = instantiate(cfg.model, in_channels=dm.in_channels, norm=dm.norm_stats,
                                                _convert_="all")

@@ -152,3 +152,38 @@ def test_training_learns_the_fake_signal(tmp_path):
             "trainer.enable_progress_bar=false"]
     m = train(_cfg(over))
     assert m["test"]["acc"] > 0.7 and m["test"]["auroc"] > 0.75
+
+
+def test_local_pretrained_weights_and_one_channel_stem(tmp_path):
+    from torchvision.models import resnet18
+
+    from lightning_module.model import make_trunk
+
+    torch.manual_seed(1)
+    ref = resnet18(weights=None)
+    torch.save(ref.state_dict(), tmp_path / "r18.pt")
+    rgb = make_trunk(3, str(tmp_path / "r18.pt"))
+    assert torch.equal(rgb.layer4[1].conv2.weight, ref.layer4[1].conv2.weight)
+    one = make_trunk(1, str(tmp_path / "r18.pt"))
+    assert torch.allclose(one.conv1.weight, ref.conv1.weight.mean(1, keepdim=True))
+    assert one(torch.zeros(2, 1, 32, 32)).shape == (2, 512)
+    with pytest.raises(FileNotFoundError, match="nothing is downloaded"):
+        make_trunk(3, str(tmp_path / "missing.pt"))
+
+
+def test_augmentation_off_by_default_and_changes_batches_when_on():
+    from lightning_module.model import BatchAugment
+
+    x = torch.randn(4, 3, 16, 16)
+    assert not BatchAugment().active
+    aug = BatchAugment(hflip=1.0)
+    assert torch.equal(aug(x), x.flip(-1))
+    jitter = BatchAugment(shift=0.2, brightness=0.5, contrast=0.3)
+    y = jitter(x)
+    assert y.shape == x.shape and not torch.allclose(y, x)
+
+
+def test_mismatched_modality_lists_raise(tiny, tmp_path):
+    cfg = _cfg(_tiny_overrides(tiny, tmp_path, "modality=vision", "model.modalities=[depth]"))
+    with pytest.raises(ValueError, match="data.modalities"):
+        train(cfg)
