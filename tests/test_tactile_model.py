@@ -70,7 +70,8 @@ def test_a_sunk_sphere_keeps_its_print_shape():
     depth = CFG.indentation(force)
     touching = model.deformation_from_distance(sphere_distance(radius), torch.tensor([force]), CFG)
     sunk = model.deformation_from_distance(sphere_distance(radius, gap=-0.0007), torch.tensor([force]), CFG)
-    assert torch.allclose(sunk, touching, atol=1e-7)  # penetration is part of the indentation, not a plateau
+    # penetration is part of the indentation, not a plateau (1e-6: no pixel centre sits on the exact apex)
+    assert torch.allclose(sunk, touching, atol=1e-6)
     assert sunk.max().item() == pytest.approx(depth, rel=1e-3)
 
 
