@@ -243,6 +243,24 @@ def test_viewer_writes_a_grid_with_one_row_per_shown_sample(tiny_dataset, tmp_pa
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_scales_that_do_not_fit_the_gripper_are_not_attempted(conf_dir, tmp_path):
+    collect(tiny_cfg(conf_dir, tmp_path, "stage=select", "+attempt.fake.unfit={obj_a: [0.6, 0.7, 0.8]}"))
+    with open(tmp_path / "selection" / "report.csv") as fh:
+        report = {(r["object_id"], r["scale"]): r for r in csv.DictReader(fh)}
+    assert [report[("obj_a", f"{s}")]["attempts"] for s in (0.6, 0.7, 0.8, 0.9)] == ["0", "0", "0", "8"]
+    assert report[("obj_b", "0.6")]["attempts"] == "8"
+    assert not list((tmp_path / "selection" / "attempts").glob("obj_a-s0.60-*"))
+    assert not (tmp_path / "index.csv").exists()  # stage=select stops before collection
+
+
+def test_repair_flag_becomes_an_override(monkeypatch):
+    from maniskill_tactile.collect import cli
+
+    monkeypatch.setattr(sys, "argv", ["collect", "out=x", "--repair"])
+    cli._argv_flags()
+    assert sys.argv == ["collect", "out=x", "repair=true"]
+
+
 def test_bad_user_input_is_reported(conf_dir, tmp_path):
     with pytest.raises(ValueError, match="stage"):
         collect(tiny_cfg(conf_dir, tmp_path, "stage=everything"))

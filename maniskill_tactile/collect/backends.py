@@ -74,12 +74,18 @@ class AttemptBackend:
         num_envs: int = 1,
         planner: object = None,
         perturbation: object = None,
+        feasible_scales: Callable[[str, list[float]], list[float]] | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"attempt.num_envs must be >= 1, got {num_envs}")
         self.make_env, self.episode_fn, self.num_envs = make_env, episode_fn, num_envs
         self.planner, self.perturbation = planner, perturbation
+        self._feasible = feasible_scales
         self._env, self._key = None, None
+
+    def feasible_scales(self, object_id: str, scales: list[float]) -> list[float]:
+        """The scales worth attempting (e.g. the object fits the open gripper); all by default."""
+        return list(scales) if self._feasible is None else list(self._feasible(object_id, list(scales)))
 
     def env(self, object_id: str, scale: float):
         key = (object_id, round(float(scale), 6))
@@ -144,9 +150,19 @@ def sim_backend(
     episode = import_name(episode_fn)
     if episode_config:
         episode = functools.partial(episode, config=instantiate(episode_config))
+
+    def feasible(object_id: str, scales: list[float]) -> list[float]:
+        from maniskill_tactile.objects.builder import allowed_scales
+
+        try:
+            return allowed_scales(object_id, scales, source=mesh_source, ycb_root=ycb_root)
+        except ValueError:  # wider than the gripper at every scale
+            return []
+
     return AttemptBackend(
         make_env,
         episode,
+        feasible_scales=feasible,
         num_envs=num_envs,
         planner=instantiate(planner) if planner else None,
         perturbation=instantiate(perturbation) if perturbation else None,

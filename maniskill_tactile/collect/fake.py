@@ -99,10 +99,17 @@ def fake_episode(env: FakeEnv, seeds: list[int], planner=None, perturbation=None
     )
 
 
-def fake_backend(num_envs: int = 1, **env_kwargs) -> AttemptBackend:
-    """A backend over :class:`FakeEnv` (keyword arguments are its fields)."""
+def fake_backend(
+    num_envs: int = 1, unfit: dict[str, list[float]] | None = None, **env_kwargs
+) -> AttemptBackend:
+    """A backend over :class:`FakeEnv` (keyword arguments are its fields); ``unfit`` lists, per object, scales
+    that "do not fit the gripper"."""
 
     def make_env(object_id: str, scale: float) -> FakeEnv:
         return FakeEnv(object_id, scale, **env_kwargs)
 
-    return AttemptBackend(make_env, fake_episode, num_envs=num_envs)
+    def feasible(object_id: str, scales: list[float]) -> list[float]:
+        bad = {round(float(x), 4) for x in (unfit or {}).get(object_id, [])}
+        return [x for x in scales if round(float(x), 4) not in bad]
+
+    return AttemptBackend(make_env, fake_episode, num_envs=num_envs, feasible_scales=feasible)

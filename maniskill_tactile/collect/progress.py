@@ -41,9 +41,11 @@ class Progress:
             self._bar(obj, "collect", data[0])
         elif event == "col":
             self.attempts[obj] += data[0]
-            self.col.update(min(data[1], max(0, self.per_object[obj].total - self.per_object[obj].n)))
-            self.per_object[obj].update(data[1])
-            self.per_object[obj].set_postfix(attempts=self.attempts[obj], refresh=False)
+            bar = self.per_object[obj]
+            step = min(data[1], max(0, bar.total - bar.n))  # valid beyond the target are not progress
+            self.col.update(step)
+            bar.update(step)
+            bar.set_postfix(attempts=self.attempts[obj], refresh=False)
         elif event == "done":
             summary = data[0]
             # objects dropped by selection or stopped by the attempt cap never reach the target

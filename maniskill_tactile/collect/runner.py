@@ -48,6 +48,7 @@ class Settings:
     selection_chunk: int = 25
     min_success: float = 0.25
     tactile_attempts: int = 150
+    skip_unfit_scales: bool = True  # scales at which the object cannot fit the open gripper get 0 attempts
     fixed_scale: float | None = None  # used when selection is off
     scales_file: str | None = None  # object -> scale; overrides selection
     valid_per_object: int = 500
@@ -131,7 +132,13 @@ class ObjectWorker:
         else:
             self.report("sel_start", obj, len(s.scales) * s.selection_attempts)
             stats = []
+            fit = self.backend.feasible_scales(obj, list(s.scales)) if s.skip_unfit_scales else list(s.scales)
             for scale in s.scales:
+                if scale not in fit:
+                    log.info("%s: scale %.2f does not fit the gripper; not attempted", obj, scale)
+                    self.report("sel", obj, s.selection_attempts)
+                    stats.append(ScaleStats(obj, float(scale), 0, 0, 0))
+                    continue
                 rows = self._selection_rows(obj, scale, 0, s.selection_attempts)
                 stats.append(
                     ScaleStats(
