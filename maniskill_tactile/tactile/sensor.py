@@ -122,6 +122,9 @@ class TactileSensor:
         if len(meshes) != self.scene.num_envs:
             raise ValueError(f"set_object_meshes needs one mesh per sub-scene ({self.scene.num_envs}), got {len(meshes)}")
         self._meshes = [m if isinstance(m, trimesh.Trimesh) else trimesh.Trimesh(**m) for m in meshes]
+        # longest edge per mesh: a triangle reaching the sensing slab has all its vertices within it of the slab
+        self._margins = [float(m.edges_unique_length.max()) if len(m.faces) else 0.0 for m in self._meshes]
+        self._faces = [np.asarray(m.faces, dtype=np.int64) for m in self._meshes]
 
     # --------------------------------------------------------------------------------------- distance maps
     def _camera_distance(self, object_actor) -> dict[str, torch.Tensor]:
@@ -165,17 +168,24 @@ class TactileSensor:
             for b, mesh in enumerate(self._meshes):
                 rel = np.linalg.solve(pad_pose[b], obj_pose[b])  # object -> pad frame
                 verts = pad_to_image(mesh.vertices @ rel[:3, :3].T + rel[:3, 3], side)
-                maps.append(self._raycast_one(verts, mesh.faces, max_distance[side]))
+                maps.append(self._raycast_one(verts, self._faces[b], max_distance[side], self._margins[b]))
             out[side] = torch.from_numpy(np.stack(maps)).to(self.device)
         return out
 
-    def _raycast_one(self, verts: np.ndarray, faces: np.ndarray, max_distance: float) -> np.ndarray:
+    def _raycast_one(self, verts: np.ndarray, faces: np.ndarray, max_distance: float, margin: float) -> np.ndarray:
         """Distance map ``[H, W]`` float32 of one mesh already in the image frame (z = distance from the gel),
         ``inf`` beyond ``max_distance``."""
         cfg = self.cfg
         out = np.full((cfg.height, cfg.width), np.inf, dtype=np.float32)
         half_w, half_h = cfg.width * cfg.pixel_size / 2, cfg.height * cfg.pixel_size / 2
-        tri = verts[faces]  # [F, 3, 3]
+        # cheap vertex test first, so only the few candidate triangles are gathered (meshes have ~10^4 faces)
+        slab_lo = np.array([-half_w, -half_h, -cfg.camera_offset]) - margin
+        slab_hi = np.array([half_w, half_h, max_distance]) + margin
+        near = ((verts >= slab_lo) & (verts <= slab_hi)).all(axis=1)
+        if not near.any():
+            return out
+        cand = faces[near[faces].any(axis=1)]
+        tri = verts[cand]  # [F', 3, 3]
         lo, hi = tri.min(axis=1), tri.max(axis=1)
         # only the triangles that reach into the sensing slab in front of the gel can be hit
         sel = (
@@ -194,8 +204,12 @@ class TactileSensor:
         origins = np.ascontiguousarray(self._origins[r0:r1, c0:c1].reshape(-1, 3))
         directions = self._directions[: origins.shape[0]]
         # embree directly: trimesh's intersects_location is ~10x slower for first hits and builds more than needed
+        # embree's mesh construction costs per vertex: hand it only the vertices the selected triangles use
+        used, index = np.unique(cand[sel], return_inverse=True)
         scene = rtcore_scene.EmbreeScene()
-        mesh_construction.TriangleMesh(scene, np.ascontiguousarray(tri[sel], dtype=np.float32))
+        mesh_construction.TriangleMesh(
+            scene, np.ascontiguousarray(verts[used], dtype=np.float32), index.reshape(-1, 3).astype(np.int32)
+        )
         hit = scene.run(origins, directions, output=1)
         dist = hit["tfar"].astype(np.float64) - cfg.camera_offset
         ok = (hit["primID"] >= 0) & (dist <= max_distance)
