@@ -253,6 +253,19 @@ def test_scales_that_do_not_fit_the_gripper_are_not_attempted(conf_dir, tmp_path
     assert not (tmp_path / "index.csv").exists()  # stage=select stops before collection
 
 
+def test_changed_chunking_or_seed_is_refused(conf_dir, tiny_dataset, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_dataset, out)
+    with pytest.raises(ValueError, match="chunk_size or seed changed"):
+        collect(tiny_cfg(conf_dir, out, "collection.chunk_size=7"))
+    with pytest.raises(ValueError, match="chunk_size or seed changed"):
+        collect(tiny_cfg(conf_dir, out, "seed=1", "selection.enabled=false", "selection.fixed_scale=0.7"))
+    with pytest.raises(ValueError, match="selection.chunk_size"):
+        collect(tiny_cfg(conf_dir, out, "selection.chunk_size=3"))
+    with pytest.raises(ValueError, match="selection.chunk_size or seed"):
+        collect(tiny_cfg(conf_dir, out, "seed=2"))
+
+
 def test_repair_flag_becomes_an_override(monkeypatch):
     from maniskill_tactile.collect import cli
 

@@ -97,6 +97,14 @@ class ObjectWorker:
         path = selection_chunk_path(self.s.root, obj, scale, chunk)
         if path.exists():
             rows = read_csv(path)
+            seeds = [derive_seed(self.s.seed, "selection", obj, scale, i) for i in range(a, b)]
+            if [(int(r["attempt"]), int(r["seed"])) for r in rows] != list(
+                zip(range(a, b), seeds, strict=True)
+            ):
+                raise ValueError(
+                    f"{path} holds other attempts than {a}..{b - 1} with seed {self.s.seed}: selection.chunk_size "
+                    "or seed changed since it was written; use a new out folder or the original settings"
+                )
         else:
             attempts = list(range(a, b))
             seeds = [derive_seed(self.s.seed, "selection", obj, scale, i) for i in attempts]
@@ -176,6 +184,12 @@ class ObjectWorker:
             path = shard_path(s.root, obj, scale, chunk)
             info = shard_done(path)
             if info is not None:
+                if (info.first_attempt, info.attempts) != (a, b - a) or info.seed_base != s.seed:
+                    raise ValueError(
+                        f"{path} was written with other settings (attempts {info.first_attempt}.."
+                        f"{info.first_attempt + info.attempts - 1}, seed {info.seed_base}; now {a}..{b - 1}, seed "
+                        f"{s.seed}): collection.chunk_size or seed changed; use a new out folder or the original settings"
+                    )
                 n, n_att, n_succ = info.rows, info.attempts, int(info.label.sum())
             else:
                 n, n_att, n_succ = self._collect_chunk(path, obj, scale, chunk, a, b)

@@ -151,6 +151,7 @@ class ShardInfo:
     first_attempt: int
     attempts: int  # attempts run in this work unit (kept + rejected)
     rows: int
+    seed_base: int
     label: np.ndarray
     seed: np.ndarray
     attempt: np.ndarray
@@ -187,6 +188,7 @@ def read_shard_info(path: Path, deep: bool = False) -> ShardInfo:
                 first_attempt=int(a["first_attempt"]),
                 attempts=int(a["attempts"]),
                 rows=n,
+                seed_base=int(a.get("seed_base", 0)),
                 label=f[keys.LABEL][:].astype(np.int64),
                 seed=f[keys.SEED][:].astype(np.int64),
                 attempt=f[ATTEMPT][:].astype(np.int64),
