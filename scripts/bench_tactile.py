@@ -100,7 +100,7 @@ def attempt_share(attempts: int) -> tuple[float, float, int]:
     from maniskill_tactile.grasp import AnalyticPlanner
     from maniskill_tactile.grasp.episode import run_grasp_episode
 
-    env = gym.make("TactileGraspStability-v1", num_envs=1, tactile=dict(backend="raycast"))
+    env = gym.make("TactileGraspStability-v1", num_envs=1, control_mode="pd_joint_pos", tactile=dict(backend="raycast"))
     sensor = env.unwrapped.tactile
     spent = [0.0]
     capture = sensor.capture
@@ -155,9 +155,9 @@ def main():
 
     print("sensor-pair frame (both pads, 160x120, RGB + deformation), median over", args.frames)
     row("ours raycast (CPU default)", ours["raycast"])
-    row("  of which depth (ray cast)", ours["raycast_depth_only"])
+    row("  depth alone, full 4 mm range", ours["raycast_depth_only"])
     row("ours camera (SAPIEN ortho)", ours["camera"])
-    row("  of which depth (render+read)", ours["camera_depth_only"])
+    row("  depth alone (render+read)", ours["camera_depth_only"])
     row("  model only (deform+RGB)", ours["model_only"])
     if tacto_s is not None:
         row("TACTO 0.0.3 (2 views)", tacto_s)
