@@ -67,22 +67,23 @@ def build_objects(scene, object_ids, scales, mesh_source, ycb_root, friction: fl
         return _build_primitives(scene, object_ids, scales, _material(friction or PRIMITIVE_FRICTION))
     if any(parse_primitive(i) is not None for i in object_ids):
         raise ValueError("object_ids: mix of primitive and catalog ids in one env is not supported")
-    from maniskill_tactile import objects  # the catalog (objects engineer)
+    from maniskill_tactile.objects import builder, get_spec  # the catalog (objects engineer)
 
-    actor = objects.build_objects_per_subscene(
-        scene, list(object_ids), list(scales), source=mesh_source, ycb_root=ycb_root
-    )
+    ids, scales = list(object_ids), list(scales)
+    actor = builder.build_objects_per_subscene(scene, ids, scales, source=mesh_source, ycb_root=ycb_root)
     if friction is not None:
         material = _material(friction)
         for sub in actor._objs:
             for shape in sub.find_component_by_type(physx.PhysxRigidDynamicComponent).get_collision_shapes():
                 shape.set_physical_material(material)
-    meshes = [objects.object_mesh(i, s, mesh_source) for i, s in zip(object_ids, scales, strict=True)]
-    rest = [float(objects.rest_height(i, s)) for i, s in zip(object_ids, scales, strict=True)]
-    masses = [float(objects.get_spec(i).mass_kg) for i in object_ids]
-    resolve = getattr(objects, "resolve_mesh_source", None)
-    sources = [resolve(i, mesh_source, ycb_root) if resolve else mesh_source for i in object_ids]
-    return BuiltObjects(actor, meshes, rest, masses, sources)
+    pairs = list(zip(ids, scales, strict=True))
+    return BuiltObjects(
+        actor,
+        meshes=[builder.object_mesh(i, s, mesh_source, ycb_root) for i, s in pairs],
+        rest_heights=[float(builder.rest_height(i, s, mesh_source, ycb_root)) for i, s in pairs],
+        masses=[float(get_spec(i).mass_kg) for i in ids],
+        mesh_sources=[builder.prepare_object(i, mesh_source, ycb_root).resolved.source for i in ids],
+    )
 
 
 def _build_primitives(scene, object_ids, scales, material) -> BuiltObjects:

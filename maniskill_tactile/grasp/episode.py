@@ -38,9 +38,13 @@ class EpisodeConfig:
     preshape_margin: float = 0.015  # the hand opens to the planned width plus this (capped at fully open), m
     close_speed: float = 0.04  # m/s of gripper width (each finger half of it), constant until contact
     force_threshold: float = 2.0  # N on each pad from the object ends the close (the paper's 2 N)
-    hold_force: float = 2.5  # N per pad the position hold squeezes with after the close
+    hold_force: float = (
+        2.5  # N on the weaker pad, held by a force servo from the end of the close to the label
+    )
+    servo_gain: float = 0.5  # share of the force error corrected per control step
+    servo_max_step: float = 0.002  # m of gripper width per control step
     close_timeout: float = 2.0  # s
-    hold_time: float = 0.1  # s between the end of the close and the capture (forces settle)
+    hold_time: float = 0.15  # s between the end of the close and the capture (forces settle)
     lift_height: float = 0.18  # m (TACTO: 60 x 3 mm)
     lift_speed: float = 0.3  # m/s
     post_lift_time: float = 0.1  # s held at the top before the label is read
@@ -222,28 +226,34 @@ def run_grasp_episode(
     t = time.perf_counter()
     target = open_w.clone()
     holding = torch.zeros(b, dtype=torch.bool, device=base.device)
-    hold_w = torch.zeros(b, device=base.device)
-    squeeze = (
-        2 * cfg.hold_force / cmd.g_stiffness
-    )  # width below contact that presses each pad with hold_force
+    hold_w = target.clone()
+
+    # after the close the grip is a force servo on the weaker pad: both fingers share one position target (mimic
+    # drive) and act as springs (force ~ k x (q - target)), so the target moves by the force error / k each step
+    # until the weaker pad reads hold_force. It behaves like the paper's force-limited finger motors: an object
+    # that twists into line with the pads, or slides under its weight during the lift, is squeezed, not let go.
+    def servo(w):
+        err = cfg.hold_force - base.pad_forces().amin(1)
+        return w - (2 * cfg.servo_gain * err / cmd.g_stiffness).clamp(-cfg.servo_max_step, cfg.servo_max_step)
+
     for _ in range(int(np.ceil(cfg.close_timeout / dt))):
         forces = base.pad_forces()
         done = (forces >= cfg.force_threshold).all(1) | (target <= 2 * cmd.g_lo)
         latch = done & ~holding
-        hold_w = torch.where(latch, base.gripper_width() - squeeze, hold_w)
+        hold_w = torch.where(latch, target, hold_w)
         holding = holding | done
         if holding.all():
             break
         target = torch.where(holding, hold_w, target - cfg.close_speed * dt)
         step(cmd.action(grasp_q, target))
-    # timed-out sub-scenes hold where they are
-    hold_w = torch.where(holding, hold_w, base.gripper_width() - squeeze)
+    hold_w = torch.where(holding, hold_w, target)  # timed out: servo from where the close got to
     timings["close"] = time.perf_counter() - t
 
     # --- sense: let the hold settle, then the one capture of the attempt
     t = time.perf_counter()
     for _ in range(max(1, int(round(cfg.hold_time / dt)))):
         step(cmd.action(grasp_q, hold_w))
+        hold_w = servo(hold_w)
     data = base.capture_sample()
     width = base.gripper_width()
     obj_pose = base.obj.pose.raw_pose.clone()
@@ -263,6 +273,7 @@ def run_grasp_episode(
         path = [grasp_q] * n_lift
     for arm_q in path + path[-1:] * int(round(cfg.post_lift_time / dt)):
         step(cmd.action(arm_q, hold_w))
+        hold_w = servo(hold_w)
     info = base.evaluate()
     label = info["success"] & ~unstable
     timings["lift"] = time.perf_counter() - t

@@ -1,0 +1,84 @@
+"""Benchmark the grasp episode in one CPU process: attempts/s, kept samples/s, time per phase.
+
+    .venv/bin/python scripts/bench_episode.py --attempts 30 --objects 005_tomato_soup_can,008_pudding_box
+
+Rendering happens only at planning (overhead depth) and at the one capture per attempt (side camera + tactile).
+The first attempt per env (shader compilation, mesh processing) is excluded as warm-up. Last line:
+``seconds_per_attempt=<x>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import logging
+import os
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm import tqdm
+
+import maniskill_tactile  # noqa: F401  (registers the task)
+from maniskill_tactile.grasp.episode import PHASES, run_grasp_episode
+from maniskill_tactile.grasp.planner import AnalyticPlanner, GraspPerturbation
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--objects", default="005_tomato_soup_can,008_pudding_box,036_wood_block")
+    p.add_argument("--scale", type=float, default=None, help="default: each object's catalog default_scale")
+    p.add_argument("--attempts", type=int, default=20, help="per object, after one warm-up attempt")
+    p.add_argument("--tactile-backend", default="raycast", choices=["raycast", "camera"])
+    p.add_argument("--no-perturbation", action="store_true")
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1 = one core)")
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    logging.basicConfig(level=logging.WARNING)
+    from maniskill_tactile.objects import get_spec
+
+    planner = AnalyticPlanner()
+    pert = None if args.no_perturbation else GraspPerturbation()
+    phase = collections.defaultdict(float)
+    reasons: collections.Counter = collections.Counter()
+    kept = successes = total = 0
+    wall = 0.0
+    for oid in args.objects.split(","):
+        scale = args.scale or get_spec(oid).default_scale
+        env = gym.make(
+            "TactileGraspStability-v1",
+            obs_mode="none",
+            control_mode="pd_joint_pos",
+            object_ids=[oid],
+            object_scales=[scale],
+            tactile=dict(backend=args.tactile_backend),
+        )
+        run_grasp_episode(env, [10**6], planner, pert)  # warm-up
+        for seed in tqdm(range(args.attempts), desc=oid, leave=False):
+            t = time.perf_counter()
+            r = run_grasp_episode(env, [seed], planner, pert)
+            wall += time.perf_counter() - t
+            total += 1
+            for k, v in r.timings.items():
+                phase[k] += v
+            reasons[r.reject_reason[0] or "kept"] += 1
+            if not r.reject_reason[0]:
+                kept += 1
+                successes += int(r.label[0])
+        env.close()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"objects={args.objects} tactile_backend={args.tactile_backend} perturbation={pert is not None}")
+    print(f"cpu_count={os.cpu_count()} load_avg_1min={load:.2f} torch_threads={torch.get_num_threads()}")
+    print(
+        f"attempts={total} kept={kept} success_among_kept={successes / max(kept, 1):.2f} outcomes={dict(reasons)}"
+    )
+    print(f"attempts_per_s={total / wall:.2f} kept_samples_per_s={kept / wall:.2f}")
+    print("per-attempt seconds by phase: " + " ".join(f"{k}={phase[k] / total:.3f}" for k in PHASES))
+    print(f"other={max(0.0, wall - sum(phase.values())) / total:.3f}")
+    print(f"seconds_per_attempt={wall / total:.3f}")
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    main()
