@@ -28,7 +28,7 @@ def from_task(backend: str, seed: int) -> tuple[dict, str]:
     from maniskill_tactile.grasp import AnalyticPlanner
     from maniskill_tactile.grasp.episode import run_grasp_episode
 
-    env = gym.make("TactileGraspStability-v1", num_envs=1, tactile=dict(backend=backend))
+    env = gym.make("TactileGraspStability-v1", num_envs=1, control_mode="pd_joint_pos", tactile=dict(backend=backend))
     result = run_grasp_episode(env, [seed], AnalyticPlanner())
     s = result.sample
     data = {

@@ -46,10 +46,6 @@ def test_gel_face_is_on_the_pad_frame_plane():
 
 @pytest.fixture(scope="module")
 def env():
-    import gymnasium as gym
-
-    import maniskill_tactile  # noqa: F401
-
     from maniskill_tactile.tactile.probe import TactileProbeEnv
 
     e = TactileProbeEnv(obs_mode="none", shape="box", size=(0.01, 0.015, 0.01), kinematic=False, render_mode=None,
@@ -57,7 +53,6 @@ def env():
     e.reset(seed=0)
     yield e
     e.close()
-    assert gym  # imported for registration side effects only
 
 
 @pytest.mark.sim

@@ -72,7 +72,7 @@ def _is_rubber_tip(collision: ET.Element) -> bool:
     if box is None:
         return False
     size = [float(v) for v in box.get("size").split()]
-    return all(abs(a - b) < 1e-6 for a, b in zip(size, RUBBER_TIP_SIZE))
+    return all(abs(a - b) < 1e-6 for a, b in zip(size, RUBBER_TIP_SIZE, strict=False))
 
 
 def _derive_finger(link: ET.Element) -> None:

@@ -106,7 +106,7 @@ def background(cfg: TactileSensorConfig, device=None, dtype=torch.float32) -> to
     yy, xx = torch.meshgrid(y, x, indexing="ij")
     img = torch.full((cfg.height, cfg.width, 3), cfg.ambient, device=device, dtype=dtype)
     lift = cfg.light_radius * math.tan(math.radians(cfg.light_elevation))
-    for angle, color in zip(cfg.light_angles, cfg.light_colors):
+    for angle, color in zip(cfg.light_angles, cfg.light_colors, strict=True):
         lx = cfg.light_radius * math.cos(math.radians(angle))
         ly = cfg.light_radius * math.sin(math.radians(angle))
         r2 = (xx - lx) ** 2 + (yy - ly) ** 2 + lift**2

@@ -19,6 +19,7 @@ import itertools
 import logging
 
 import numpy as np
+import sapien
 import torch
 import trimesh
 from embreex import mesh_construction, rtcore_scene
@@ -94,12 +95,10 @@ class TactileSensor:
         cfg = self.cfg
         set_shader_pack(PREBUILT_SHADER_CONFIGS["default"])  # float Position texture
         uid = next(_ids)
-        for side, pad in zip(SIDES, self.agent.pad_links):
+        for side, pad in zip(SIDES, self.agent.pad_links, strict=True):
             pose = np.eye(4)
             pose[:3, :3] = _CAMERA_ROT[side]
             pose[1, 3] = _SIGN[side] * cfg.camera_offset
-            import sapien  # local: only this backend needs it
-
             cam = self.scene.add_camera(
                 name=f"{side}_{uid}",
                 pose=sapien.Pose(p=pose[:3, 3], q=mat2quat(pose[:3, :3])),
@@ -128,6 +127,8 @@ class TactileSensor:
 
     # --------------------------------------------------------------------------------------- distance maps
     def _camera_distance(self, object_actor) -> dict[str, torch.Tensor]:
+        if not self._cameras:
+            raise ValueError("this TactileSensor was created with backend='raycast' and has no cameras")
         self.scene.update_render(update_sensors=False, update_human_render_cameras=False)
         out = {}
         for side, cam in self._cameras.items():
@@ -162,7 +163,7 @@ class TactileSensor:
             raise ValueError("the raycast backend needs object_actor in capture() and set_object_meshes() first")
         obj_pose = object_actor.pose.to_transformation_matrix().cpu().numpy()
         out = {}
-        for side, pad in zip(SIDES, self.agent.pad_links):
+        for side, pad in zip(SIDES, self.agent.pad_links, strict=True):
             pad_pose = pad.pose.to_transformation_matrix().cpu().numpy()
             maps = []
             for b, mesh in enumerate(self._meshes):
