@@ -21,6 +21,6 @@ hydra:
     dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S}_${modality.name}
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${modality.name}/n${data.n_samples}/fold${data.fold}
+    subdir: ${hydra:job.num}_${modality.name}_n${data.n_samples}_fold${data.fold}  # job.num: extra sweep keys never collide
   job:
     chdir: false

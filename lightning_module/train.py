@@ -49,7 +49,9 @@ def evaluate(pred: pd.DataFrame) -> tuple[dict, dict, dict]:
 
 
 def train(cfg: DictConfig) -> dict:
-    """Fit on the fold's training split, evaluate the last epoch on its test split and the unknown objects."""
+    """Fit on the fold's training split, evaluate the last epoch on its test split and the unknown objects.
+
+    Returns the metrics dict (also written to ``metrics.json``); ``{}`` on the non-zero ranks of a DDP run."""
     t0 = time.time()
     out = Path(cfg.output_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -73,10 +75,16 @@ def train(cfg: DictConfig) -> dict:
                            save_weights_only=cfg.checkpoint.weights_only, enable_version_counter=False)
     trainer: pl.Trainer = instantiate(cfg.trainer, logger=loggers, callbacks=[ckpt])
     trainer.fit(module, datamodule=dm)
+    epochs = trainer.current_epoch
     ckpt_path = ckpt_dir / "model.ckpt"
     if not ckpt_path.is_file():  # fast_dev_run disables checkpoint callbacks; keep the artefact anyway
         trainer.save_checkpoint(ckpt_path, weights_only=cfg.checkpoint.weights_only)
 
+    if trainer.world_size > 1:  # DDP: evaluate once, on one device, so every sample is counted exactly once
+        if trainer.global_rank != 0:
+            return {}
+        trainer = pl.Trainer(accelerator=cfg.trainer.accelerator, devices=1, precision=cfg.trainer.precision,
+                             logger=False, enable_checkpointing=False)
     test_pred = predict(trainer, module, dm.test_dataloader()).assign(split="known")
     test, confusion, test_objects = evaluate(test_pred)
     unknown, preds = None, [test_pred]
@@ -89,7 +97,7 @@ def train(cfg: DictConfig) -> dict:
         "modality": cfg.modality.name, "modalities": module.modalities, "touch_source": dm.touch_source,
         "n_samples": len(dm.train_set) + len(dm.test_set), "fold": dm.fold, "n_folds": dm.n_folds,
         "seed": int(cfg.seed), "split_seed": dm.split_seed, "image_size": module.hparams.image_size,
-        "epochs": trainer.current_epoch, "n_train": len(dm.train_set),
+        "epochs": epochs, "n_train": len(dm.train_set),
         "test": test, "per_object": test_objects, "unknown": unknown, "confusion": confusion,
         "checkpoint": str(ckpt_path), "dataset": str(dm.root), "wall_s": round(time.time() - t0, 1),
     }
@@ -114,7 +122,8 @@ def _summary(m: dict) -> None:
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
 def main(cfg: DictConfig) -> float:
     log.debug("config:\n%s", OmegaConf.to_yaml(cfg))
-    return train(cfg)["test"]["acc"]
+    metrics = train(cfg)
+    return (metrics.get("test") or {}).get("acc")  # the sweep objective; None on non-zero DDP ranks
 
 
 if __name__ == "__main__":
