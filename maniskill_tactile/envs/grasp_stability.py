@@ -109,7 +109,7 @@ class TactileGraspStabilityEnv(BaseEnv):
     def _default_sensor_configs(self):
         s = self.side_camera_size
         # side view as in the paper's Fig. 1: gripper, object and the lift all in frame
-        side = sapien_utils.look_at(eye=[0.05, 0.55, 0.32], target=[0.0, 0.0, 0.1])
+        side = sapien_utils.look_at(eye=[0.3, 0.45, 0.22], target=[0.0, 0.0, 0.08])
         o = self.overhead_camera_size
         # straight down from 0.65 m; the default shader's float Position texture gives depth in metres
         overhead = sapien.Pose(p=[0.0, 0.0, 0.65], q=[0.7071068, 0.0, 0.7071068, 0.0])
