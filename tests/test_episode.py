@@ -93,7 +93,14 @@ def test_seeded_episodes_are_reproducible(light):
     run_grasp_episode(light, [8], AnalyticPlanner(), pert)  # something else in between
     b = run_grasp_episode(light, [7], AnalyticPlanner(), pert)
     assert a.reject_reason == b.reject_reason and a.label.tolist() == b.label.tolist()
-    for k in (keys.GRASP, keys.OBJECT_POSE, keys.PAD_FORCE, keys.GRIPPER_WIDTH, keys.SIDE_DEPTH):
+    for k in (
+        keys.GRASP,
+        keys.OBJECT_POSE,
+        keys.PAD_FORCE,
+        keys.GRIPPER_WIDTH,
+        keys.SIDE_DEPTH,
+        keys.TACTILE_LEFT_RGB,
+    ):
         np.testing.assert_allclose(a.sample[k], b.sample[k], atol=1e-5, err_msg=k)
 
 

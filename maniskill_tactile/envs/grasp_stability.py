@@ -169,6 +169,13 @@ class TactileGraspStabilityEnv(BaseEnv):
             self.obj.set_linear_velocity(torch.zeros(b, 3))
             self.obj.set_angular_velocity(torch.zeros(b, 3))
             self._settle()
+            gen = getattr(self.tactile, "generator", None)
+            if gen is not None and b == self.num_envs:
+                # tactile RGB noise restarts with the episode seeds, so a seed reproduces the images too
+                seeds = [int(getattr(self.tactile.cfg, "seed", 0))] + [
+                    int(x) for x in np.atleast_1d(self._episode_seed)
+                ]
+                gen.manual_seed(int(np.random.SeedSequence(seeds).generate_state(1)[0]))
             if not hasattr(self, "_init_obj_pose"):
                 self._init_obj_pose = self.obj.pose.raw_pose.clone()
                 self._lift_start = torch.full((self.num_envs, 2), float("nan"))
