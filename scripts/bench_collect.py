@@ -75,8 +75,9 @@ def main() -> None:
         f"objects={len(cfg.objects.ids)} workers={a.workers} attempts={attempts} valid={valid} wall_s={wall:.1f}"
     )
     print(
-        "episode seconds per attempt by phase: "
-        + ", ".join(f"{k}={v / attempts:.3f}" for k, v in sorted(phases.items()))
+        "steady-state episode seconds per attempt by phase: "
+        + ", ".join(f"{k}={v / n_steady:.3f}" for k, v in sorted(phases.items()))
+        + f"; an object's first attempt (env warm-up): {first / len(cfg.objects.ids):.1f} s"
     )
     print(
         f"episode_s_per_attempt={per_attempt:.3f} fixed_overhead_s={fixed:.1f} measured_samples_per_hour={valid / wall * 3600:.0f}"

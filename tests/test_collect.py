@@ -230,7 +230,7 @@ def test_resume_after_kill_gives_identical_index(conf_dir, tmp_path):
     assert not (out / "index.csv").exists()  # it really died mid-run
     done = subprocess.run(cmd[:-1], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert (out / "index.csv").read_text() == (tiny_dataset / "index.csv").read_text()
+    assert (out / "index.csv").read_text() == (reference / "index.csv").read_text()
     assert (out / "rejected.csv").read_text() == (reference / "rejected.csv").read_text()
 
 
