@@ -102,3 +102,22 @@ def test_bad_arguments_are_named():
         gym.make("TactileGraspStability-v1", object_ids=[LIGHT_BOX], object_scales=[-1.0])
     with pytest.raises(ValueError, match="box:"):
         gym.make("TactileGraspStability-v1", object_ids=["box:10x10@0.1"], object_scales=[1.0])
+
+
+def test_planners_read_the_overhead_camera(env):
+    from maniskill_tactile.grasp.ggcnn import GGCNNPlanner
+    from maniskill_tactile.grasp.planner import AnalyticPlanner
+
+    env.reset(seed=2)
+    base = env.unwrapped
+    depth = base.capture_overhead_depth()[keys.DEPTH]
+    cam = base.overhead_camera_params()
+    assert depth.shape == (1, 300, 300)
+    # straight down from 0.65 m: the table is 0.65 m away, the 60 mm box top 0.59 m
+    assert float(depth.max()) == pytest.approx(0.65, abs=2e-3)
+    assert float(depth.min()) == pytest.approx(0.59, abs=2e-3)
+    g = AnalyticPlanner().plan(depth, cam["intrinsic"], cam["cam2world"])
+    assert torch.allclose(g.center[0, :2], base.obj.pose.p[0, :2], atol=0.003)
+    torch.manual_seed(0)
+    gg = GGCNNPlanner(None).plan(depth, cam["intrinsic"], cam["cam2world"])  # random weights: shapes only
+    assert gg.center.shape == (1, 3) and (gg.center[0, :2].abs() < 0.3).all()
