@@ -52,6 +52,7 @@ class TactileGraspStabilityEnv(BaseEnv):
         self,
         *args,
         robot_uids: str = "panda_digit",
+        control_mode: str | None = "pd_joint_pos",  # what the scripted episode drives
         object_ids: list[str] | tuple[str, ...] = ("005_tomato_soup_can",),
         object_scales: list[float] | tuple[float, ...] = (0.8,),
         mesh_source: str = "auto",
@@ -94,6 +95,7 @@ class TactileGraspStabilityEnv(BaseEnv):
         super().__init__(
             *args,
             robot_uids=robot_uids,
+            control_mode=control_mode,
             num_envs=num_envs,
             reconfiguration_freq=0 if reconfiguration_freq is None else reconfiguration_freq,
             **kwargs,
@@ -146,9 +148,10 @@ class TactileGraspStabilityEnv(BaseEnv):
         self.sub_mesh_sources = built.mesh_sources
         self.object_rest_z = torch.tensor(built.rest_heights, dtype=torch.float32, device=self.device)
         self.object_masses = torch.tensor(built.masses, dtype=torch.float32, device=self.device)
-        self.tactile = scene_parts.make_tactile_sensor(
-            self.scene, self.agent, self.tactile_kwargs, built.meshes
-        )
+        tactile = dict(self.tactile_kwargs)
+        # unless told otherwise: cameras where a GPU renders, ray casting on a CPU (4 fewer renders per capture)
+        tactile.setdefault("backend", "camera" if self.backend.render_device.is_cuda() else "raycast")
+        self.tactile = scene_parts.make_tactile_sensor(self.scene, self.agent, tactile, built.meshes)
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
