@@ -47,6 +47,9 @@ attempt:
     obs_mode: none      # the episode renders its cameras itself, once per attempt
     control_mode: pd_joint_pos  # what run_grasp_episode drives
     side_camera_size: 224
+    tactile:
+      backend: raycast  # on a CPU; "camera" renders 4 extra pictures per capture (the batched path for a GPU)
+  torch_threads: 1      # per worker process: N workers on N cores must not oversubscribe them (null = torch default)
   planner:
     _target_: maniskill_tactile.grasp.planner.AnalyticPlanner
   perturbation:         # seeded grasp noise, so objects give failures as well as successes (null = none)

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import h5py
+import yaml
 from hydra import compose, initialize_config_dir
 
 from maniskill_tactile.collect import collect
@@ -31,7 +32,13 @@ def main() -> None:
     p.add_argument("--source", default="proxy", help="mesh source (default proxy = the stand-ins)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--attempts-per-object", type=int, default=4)
-    p.add_argument("--scale", type=float, default=0.8)
+    p.add_argument(
+        "--scale",
+        type=float,
+        default=None,
+        help="one scale for every object (default: each object's catalog default scale, a stand-in for "
+        "the scale the selection stage would choose)",
+    )
     p.add_argument("--target", type=int, default=10_000, help="dataset size the extrapolation is for")
     p.add_argument("--out", default="/tmp/bench_collect")
     p.add_argument("overrides", nargs="*", help="extra Hydra overrides for conf/collect.yaml")
@@ -40,10 +47,21 @@ def main() -> None:
     out = Path(a.out)
     shutil.rmtree(out, ignore_errors=True)
     n = a.attempts_per_object
+    out.mkdir(parents=True)
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        ids = list(compose("collect", overrides=[f"objects={a.objects}", *a.overrides]).objects.ids)
+    scales_file = out / "bench_scales.yaml"
+    if a.scale is None:
+        from maniskill_tactile.objects.catalog import get_spec
+
+        scales = {i: float(get_spec(i).default_scale) for i in ids}
+    else:
+        scales = dict.fromkeys(ids, a.scale)
+    scales_file.write_text(yaml.safe_dump(scales))
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
         cfg = compose("collect", overrides=[
             f"objects={a.objects}", f"objects.source={a.source}", f"out={out}", f"workers={a.workers}",
-            "selection.enabled=false", f"selection.fixed_scale={a.scale}", f"collection.valid_per_object={n}",
+            f"selection.scales_file={scales_file}", f"collection.valid_per_object={n}",
             f"collection.max_attempts_per_object={n}", "collection.chunk_size=1", "num_samples=null",
             "progress=false", *a.overrides,
         ])  # fmt: skip

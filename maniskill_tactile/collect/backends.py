@@ -121,6 +121,7 @@ def sim_backend(
     perturbation: dict | None = None,
     episode_fn: str = REAL_EPISODE,
     episode_config: dict | None = None,
+    torch_threads: int | None = 1,
     **_: object,
 ) -> AttemptBackend:
     """The real backend: ``gym.make(env_id, ...)`` per (object, scale) and ``run_grasp_episode``.
@@ -129,8 +130,11 @@ def sim_backend(
     the episode function as ``config=``).
     """
     import gymnasium as gym
+    import torch
     from hydra.utils import instantiate
 
+    if torch_threads:
+        torch.set_num_threads(int(torch_threads))  # one process per core: intra-op threads would only contend
     import maniskill_tactile.envs  # noqa: F401  (registers the task and robot with ManiSkill)
 
     env_kwargs = dict(env or {})
