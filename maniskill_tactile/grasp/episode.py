@@ -6,7 +6,9 @@ record one sample (the only render of the attempt besides planning) -> lift vert
 time -> label from `env.evaluate()["success"]`.
 
 Every phase is one loop over control steps on [B] tensors: sub-scenes finish their close independently through
-masks, never a Python loop over sub-scenes.
+masks, never a Python loop over sub-scenes. The phases are public functions (`reset_episode`, `plan_grasp`,
+`execute_grasp`, `lift_and_label`) and `run_grasp_episode` is their composition, so grasp selection can run
+several candidates up to the capture from one saved state without a second copy of the controller.
 """
 
 from __future__ import annotations
@@ -76,7 +78,7 @@ def topdown_pose(center: torch.Tensor, yaw: torch.Tensor) -> Pose:
     return Pose.create_from_pq(center, matrix_to_quaternion(rot))
 
 
-class _Commander:
+class Commander:
     """`pd_joint_pos` actions from TCP poses: IK only at a few waypoints, joint-space interpolation between them.
 
     Solving IK on every control step (what `pd_ee_pose` does) cost more than the physics on a CPU; vertical
@@ -164,41 +166,68 @@ class _Commander:
         return True
 
 
-# ------------------------------------------------------------------------------------------------ episode
-def run_grasp_episode(
-    env,
-    seeds: list[int],
-    planner: GraspPlanner,
-    perturbation: GraspPerturbation | None = None,
-    config: EpisodeConfig | None = None,
-) -> EpisodeResult:
-    """One grasp attempt in each of the env's sub-scenes; `seeds[i]` reproduces sub-scene i's attempt."""
-    cfg = config or EpisodeConfig()
+# ------------------------------------------------------------------------------------------------ phases
+@dataclass
+class GraspExecution:
+    """Where `execute_grasp` left a batch of attempts: holding at `hold_force`, sample captured, not yet lifted."""
+
+    grasp: Grasp  # what was executed
+    data: dict  # capture_sample() at the end of the hold
+    width: torch.Tensor  # [B] gripper width at the capture, m
+    obj_pose: torch.Tensor  # [B,7] object pose at the capture
+    grasp_q: torch.Tensor  # [B,7] commanded arm joints at the grasp (the lift starts from these)
+    hold_w: torch.Tensor  # [B] the force servo's current gripper width target, m
+    unstable: torch.Tensor  # [B] bool, physics blew up so far (the lift keeps adding to it)
+    disturbed: torch.Tensor  # [B] bool, the approach moved or tipped the object
+    commander: Commander
+
+
+def reset_episode(env, seeds: list[int]) -> Commander:
+    """Reset sub-scene i with `seeds[i]`; the commander that drives the arm in the other phases."""
     base = env.unwrapped
-    b = base.num_envs
-    if len(seeds) != b:
-        raise ValueError(f"run_grasp_episode: need one seed per sub-scene ({b}), got {len(seeds)}")
-    timings = dict.fromkeys(PHASES, 0.0)
-    dt = base.control_timestep
-    unstable = torch.zeros(b, dtype=torch.bool, device=base.device)
-
-    def step(action):
-        nonlocal unstable
-        info = base.step(action)[-1]
-        unstable = unstable | info["unstable"]
-
-    t = time.perf_counter()
+    if len(seeds) != base.num_envs:
+        raise ValueError(f"reset_episode: need one seed per sub-scene ({base.num_envs}), got {len(seeds)}")
     base.reset(seed=[int(s) for s in seeds])
-    cmd = _Commander(base)
-    timings["reset"] = time.perf_counter() - t
+    return Commander(base)
 
-    t = time.perf_counter()
+
+def plan_grasp(
+    env, planner: GraspPlanner, perturbation: GraspPerturbation | None = None, seeds: list[int] | None = None
+) -> Grasp:
+    """The planner's grasp from the overhead depth image now, perturbed by `perturbation` drawn for `seeds`."""
+    base = env.unwrapped
     depth = base.capture_overhead_depth()[keys.DEPTH]
     cam = base.overhead_camera_params()
     grasp = planner.plan(depth, cam["intrinsic"], cam["cam2world"])
     if perturbation is not None:
+        if seeds is None:
+            raise ValueError("plan_grasp: a perturbation needs the attempts' seeds")
         grasp = perturbation.apply(grasp, seeds)
-    timings["plan"] = time.perf_counter() - t
+    return grasp
+
+
+def _stepper(base, unstable: torch.Tensor):
+    def step(action):
+        unstable[:] = unstable | base.step(action)[-1]["unstable"]
+
+    return step
+
+
+def execute_grasp(
+    env,
+    grasp: Grasp,
+    config: EpisodeConfig | None = None,
+    commander: Commander | None = None,
+    timings: dict[str, float] | None = None,
+) -> GraspExecution:
+    """Approach, close and hold `grasp` from the env's current state, then capture the one sample of the attempt."""
+    cfg = config or EpisodeConfig()
+    base = env.unwrapped
+    cmd = commander or Commander(base)
+    timings = {} if timings is None else timings
+    b, dt = base.num_envs, base.control_timestep
+    unstable = torch.zeros(b, dtype=torch.bool, device=base.device)
+    step = _stepper(base, unstable)
 
     # --- approach: IK-placed above the grasp, then a simulated straight descent (the part that can hit things)
     t = time.perf_counter()
@@ -206,13 +235,12 @@ def run_grasp_episode(
     open_w = (grasp.width + cfg.preshape_margin).clamp(max=cmd.g_hi * 2)
     above = grasp.center + torch.tensor([0.0, 0.0, cfg.pregrasp_height], device=base.device)
     if not cmd.teleport(topdown_pose(above, grasp.yaw), open_w):
-        log.warning("IK found no pre-grasp pose for seeds %s", seeds)
+        log.warning("IK found no pre-grasp pose for grasps %s", grasp.as_array().tolist())
         unstable[:] = True
-    grasp_q = None
     n_desc = max(1, int(np.ceil(cfg.pregrasp_height / (cfg.descend_speed * dt))))
     path = cmd.line(above, grasp.center, grasp.yaw, base.agent.robot.get_qpos(), n_desc)
     if path is None:
-        log.warning("IK found no descent for seeds %s", seeds)
+        log.warning("IK found no descent for grasps %s", grasp.as_array().tolist())
         unstable[:] = True
         path = [base.agent.robot.get_qpos()[:, cmd.arm_idx]] * n_desc
     for arm_q in path + path[-1:] * 2:  # +2 steps for the arm to arrive
@@ -220,22 +248,13 @@ def run_grasp_episode(
     grasp_q = path[-1]
     info = base.evaluate()
     disturbed = (info["obj_shift"] > cfg.disturb_shift) | (info["obj_tilt"] > cfg.disturb_tilt)
-    timings["approach"] = time.perf_counter() - t
+    timings["approach"] = timings.get("approach", 0.0) + time.perf_counter() - t
 
     # --- close at constant speed; each sub-scene latches into a position hold when both pads reach the threshold
     t = time.perf_counter()
     target = open_w.clone()
     holding = torch.zeros(b, dtype=torch.bool, device=base.device)
     hold_w = target.clone()
-
-    # after the close the grip is a force servo on the weaker pad: both fingers share one position target (mimic
-    # drive) and act as springs (force ~ k x (q - target)), so the target moves by the force error / k each step
-    # until the weaker pad reads hold_force. It behaves like the paper's force-limited finger motors: an object
-    # that twists into line with the pads, or slides under its weight during the lift, is squeezed, not let go.
-    def servo(w):
-        err = cfg.hold_force - base.pad_forces().amin(1)
-        return w - (2 * cfg.servo_gain * err / cmd.g_stiffness).clamp(-cfg.servo_max_step, cfg.servo_max_step)
-
     for _ in range(int(np.ceil(cfg.close_timeout / dt))):
         forces = base.pad_forces()
         done = (forces >= cfg.force_threshold).all(1) | (target <= 2 * cmd.g_lo)
@@ -247,39 +266,102 @@ def run_grasp_episode(
         target = torch.where(holding, hold_w, target - cfg.close_speed * dt)
         step(cmd.action(grasp_q, target))
     hold_w = torch.where(holding, hold_w, target)  # timed out: servo from where the close got to
-    timings["close"] = time.perf_counter() - t
+    timings["close"] = timings.get("close", 0.0) + time.perf_counter() - t
 
     # --- sense: let the hold settle, then the one capture of the attempt
     t = time.perf_counter()
     for _ in range(max(1, int(round(cfg.hold_time / dt)))):
         step(cmd.action(grasp_q, hold_w))
-        hold_w = servo(hold_w)
+        hold_w = _servo(base, cmd, cfg, hold_w)
     data = base.capture_sample()
     width = base.gripper_width()
     obj_pose = base.obj.pose.raw_pose.clone()
-    timings["sense"] = time.perf_counter() - t
+    timings["sense"] = timings.get("sense", 0.0) + time.perf_counter() - t
+    return GraspExecution(grasp, data, width, obj_pose, grasp_q, hold_w, unstable, disturbed, cmd)
 
-    # --- lift straight up at fixed speed for a fixed time; the label is evaluate()'s
+
+def _servo(base, cmd: Commander, cfg: EpisodeConfig, w: torch.Tensor) -> torch.Tensor:
+    """One step of the hold's force servo on the weaker pad.
+
+    After the close both fingers share one position target (mimic drive) and act as springs
+    (force ~ k x (q - target)), so the target moves by the force error / k each step until the weaker pad reads
+    hold_force. It behaves like the paper's force-limited finger motors: an object that twists into line with the
+    pads, or slides under its weight during the lift, is squeezed, not let go.
+    """
+    err = cfg.hold_force - base.pad_forces().amin(1)
+    return w - (2 * cfg.servo_gain * err / cmd.g_stiffness).clamp(-cfg.servo_max_step, cfg.servo_max_step)
+
+
+def lift_and_label(
+    env, ex: GraspExecution, config: EpisodeConfig | None = None, timings: dict[str, float] | None = None
+) -> torch.Tensor:
+    """Lift an executed grasp straight up at fixed speed for a fixed time; [B] bool label from `evaluate()`.
+
+    Updates `ex.unstable` and `ex.hold_w`; an attempt that went unstable anywhere is labelled a failure.
+    """
+    cfg = config or EpisodeConfig()
+    base = env.unwrapped
+    cmd, grasp = ex.commander, ex.grasp
+    timings = {} if timings is None else timings
+    step = _stepper(base, ex.unstable)
     t = time.perf_counter()
     base.mark_lift_start()
-    n_lift = max(1, int(round(cfg.lift_height / (cfg.lift_speed * dt))))
+    n_lift = max(1, int(round(cfg.lift_height / (cfg.lift_speed * base.control_timestep))))
     top = grasp.center + torch.tensor([0.0, 0.0, cfg.lift_height], device=base.device)
     q_now = base.agent.robot.get_qpos().clone()
-    q_now[:, cmd.arm_idx] = grasp_q  # plan from the commanded pose, not the (contact-sagged) measured one
+    q_now[:, cmd.arm_idx] = ex.grasp_q  # plan from the commanded pose, not the (contact-sagged) measured one
     path = cmd.line(grasp.center, top, grasp.yaw, q_now, n_lift)
     if path is None:
-        log.warning("IK found no lift for seeds %s", seeds)
-        unstable[:] = True
-        path = [grasp_q] * n_lift
-    for arm_q in path + path[-1:] * int(round(cfg.post_lift_time / dt)):
-        step(cmd.action(arm_q, hold_w))
-        hold_w = servo(hold_w)
-    info = base.evaluate()
-    label = info["success"] & ~unstable
-    timings["lift"] = time.perf_counter() - t
+        log.warning("IK found no lift for grasps %s", grasp.as_array().tolist())
+        ex.unstable[:] = True
+        path = [ex.grasp_q] * n_lift
+    for arm_q in path + path[-1:] * int(round(cfg.post_lift_time / base.control_timestep)):
+        step(cmd.action(arm_q, ex.hold_w))
+        ex.hold_w = _servo(base, cmd, cfg, ex.hold_w)
+    label = base.evaluate()["success"] & ~ex.unstable
+    timings["lift"] = timings.get("lift", 0.0) + time.perf_counter() - t
+    return label
 
-    reasons = _reject_reasons(cfg, data, unstable, disturbed)
-    sample = _sample(base, seeds, data, grasp, width, obj_pose, label)
+
+def reject_reasons(ex: GraspExecution, config: EpisodeConfig | None = None) -> list[str]:
+    """The paper's validity rule for an executed grasp: "" = kept, else one of keys.REJECT_* per attempt."""
+    return _reject_reasons(config or EpisodeConfig(), ex.data, ex.unstable, ex.disturbed)
+
+
+def episode_sample(env, seeds: list[int], ex: GraspExecution, label: torch.Tensor) -> dict[str, np.ndarray]:
+    """The dataset row (keys.py -> [B, ...] arrays) of an executed, labelled grasp."""
+    return _sample(env.unwrapped, seeds, ex.data, ex.grasp, ex.width, ex.obj_pose, label)
+
+
+# ------------------------------------------------------------------------------------------------ episode
+def run_grasp_episode(
+    env,
+    seeds: list[int],
+    planner: GraspPlanner,
+    perturbation: GraspPerturbation | None = None,
+    config: EpisodeConfig | None = None,
+) -> EpisodeResult:
+    """One grasp attempt in each of the env's sub-scenes; `seeds[i]` reproduces sub-scene i's attempt.
+
+    reset_episode -> plan_grasp -> execute_grasp -> lift_and_label; the phases are public so that grasp
+    selection (`maniskill_tactile.grasp.selection`) can execute several candidates from one saved state.
+    """
+    cfg = config or EpisodeConfig()
+    timings = dict.fromkeys(PHASES, 0.0)
+
+    t = time.perf_counter()
+    cmd = reset_episode(env, seeds)
+    timings["reset"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    grasp = plan_grasp(env, planner, perturbation, seeds)
+    timings["plan"] = time.perf_counter() - t
+
+    ex = execute_grasp(env, grasp, cfg, cmd, timings)
+    label = lift_and_label(env, ex, cfg, timings)
+    # the reasons see instability during the lift too
+    reasons = reject_reasons(ex, cfg)
+    sample = episode_sample(env, seeds, ex, label)
     return EpisodeResult(
         sample=sample, label=label.cpu().numpy().astype(bool), reject_reason=reasons, timings=timings
     )

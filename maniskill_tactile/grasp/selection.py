@@ -1,0 +1,294 @@
+"""Grasp selection by a stability predictor: score K candidate grasps from one saved state, lift the best.
+
+Per test episode (batched over the env's sub-scenes): reset with the episode seed and plan the first choice;
+save the state; draw K-1 more candidates around the first choice (seeded `GraspPerturbation`); for each candidate
+restore the state, run `execute_grasp` up to the capture and ask the predictor for P(success); then restore and
+execute + lift the most confident candidate, and restore and execute + lift the first choice. Both labels are
+recorded, so one episode compares "lift what the planner says" with "lift what the predictor picks".
+
+The predictor is anything with ``predict(batch: dict[dataset key, array [B, ...]]) -> [B] probabilities``
+(`lightning_module.predictor.GraspStabilityPredictor`), so this module needs no Lightning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from maniskill_tactile import keys
+from maniskill_tactile.grasp.episode import (
+    EpisodeConfig,
+    episode_sample,
+    execute_grasp,
+    lift_and_label,
+    plan_grasp,
+    reject_reasons,
+    reset_episode,
+)
+from maniskill_tactile.grasp.planner import AnalyticPlanner, Grasp, GraspPerturbation, GraspPlanner
+
+log = logging.getLogger(__name__)
+
+
+class Predictor(Protocol):
+    def predict(self, batch: dict) -> np.ndarray: ...
+
+
+# ------------------------------------------------------------------------------------------------ state
+@dataclass
+class EpisodeSnapshot:
+    """Everything an attempt depends on after `reset_episode`, so a restore replays it exactly.
+
+    ManiSkill's `get_state_dict` holds actor/articulation poses and velocities only; the joint drive targets, the
+    task's per-episode marks (initial object pose for `obj_shift`/`obj_tilt`, lift start) and the tactile noise
+    generator are kept beside it.
+    """
+
+    sim: dict
+    drive_targets: torch.Tensor
+    init_obj_pose: torch.Tensor
+    lift_start: torch.Tensor
+    tactile_rng: torch.Tensor | None
+    elapsed_steps: torch.Tensor
+
+
+def _clone(x):
+    return {k: _clone(v) for k, v in x.items()} if isinstance(x, dict) else x.clone()
+
+
+def save_episode_state(env) -> EpisodeSnapshot:
+    base = env.unwrapped
+    gen = getattr(base.tactile, "generator", None)
+    return EpisodeSnapshot(
+        sim=_clone(base.get_state_dict()),
+        drive_targets=base.agent.robot.get_drive_targets().clone(),
+        init_obj_pose=base._init_obj_pose.clone(),
+        lift_start=base._lift_start.clone(),
+        tactile_rng=None if gen is None else gen.get_state(),
+        elapsed_steps=base._elapsed_steps.clone(),
+    )
+
+
+def restore_episode_state(env, snap: EpisodeSnapshot) -> None:
+    base = env.unwrapped
+    base.set_state_dict(_clone(snap.sim))
+    if "controller" in snap.sim:  # BaseEnv.set_state_dict leaves the controller alone
+        base.agent.set_controller_state(snap.sim["controller"])
+    robot = base.agent.robot
+    robot.set_joint_drive_targets(snap.drive_targets.clone(), joints=robot.get_active_joints())
+    base.agent.controller.reset()
+    base._init_obj_pose = snap.init_obj_pose.clone()
+    base._lift_start = snap.lift_start.clone()
+    if snap.tactile_rng is not None:
+        base.tactile.generator.set_state(snap.tactile_rng)
+    base._elapsed_steps = snap.elapsed_steps.clone()
+
+
+# ------------------------------------------------------------------------------------------------ candidates
+def candidate_grasps(first: Grasp, k: int, perturbation: GraspPerturbation, seeds: list[int]) -> list[Grasp]:
+    """[first choice, K-1 perturbations of it]; candidate j's noise depends only on (perturbation.seed, j, seed)."""
+    if k < 1:
+        raise ValueError(f"k (candidates per episode) must be >= 1, got {k}")
+    out = [first]
+    for j in range(1, k):
+        sub = int(np.random.SeedSequence([int(perturbation.seed), j]).generate_state(1)[0])
+        out.append(dataclasses.replace(perturbation, seed=sub).apply(first, seeds))
+    return out
+
+
+def choose(prob: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """[B,K] probabilities and validity -> ([B,K] score, [B] chosen index = argmax of the score).
+
+    A rejected candidate scores -inf (it would not be lifted); where every candidate of a sub-scene is rejected
+    the raw probabilities rank them. Ties go to the lower index, i.e. towards the planner's first choice.
+    """
+    score = np.where(valid | ~valid.any(1, keepdims=True), prob, -np.inf)
+    return score, score.argmax(1)
+
+
+def _pick(cands: list[Grasp], idx: torch.Tensor) -> Grasp:
+    """Sub-scene i gets candidate idx[i] (a gather over the candidate axis, no loop over sub-scenes)."""
+    b = idx.shape[0]
+    rows = torch.arange(b, device=idx.device)
+
+    def g(name):
+        return torch.stack([getattr(c, name) for c in cands], dim=0)[idx, rows]
+
+    return Grasp(*(g(f.name) for f in dataclasses.fields(Grasp)))
+
+
+# ------------------------------------------------------------------------------------------------ selection
+@dataclass
+class SelectionResult:
+    """One selection episode per sub-scene (B), K candidates each."""
+
+    seeds: list[int]
+    object_id: list[str]
+    candidates: np.ndarray  # [B,K,6] keys.GRASP layout; candidate 0 = the planner's first choice
+    probability: np.ndarray  # [B,K] predictor's P(success) at the capture
+    score: np.ndarray  # [B,K] probability, -inf where the candidate was rejected (unless all were)
+    reject_reason: list[list[str]]  # [B][K], "" = valid
+    chosen: np.ndarray  # [B] int, argmax of score
+    predictor_label: np.ndarray  # [B] bool, lift of the chosen candidate
+    planner_label: np.ndarray  # [B] bool, lift of candidate 0
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def select_grasps(
+    env,
+    predictor: Predictor,
+    planner: GraspPlanner,
+    seeds: list[int],
+    k: int = 8,
+    perturbation: GraspPerturbation | None = None,
+    config: EpisodeConfig | None = None,
+    planner_perturbation: GraspPerturbation | None = None,
+) -> SelectionResult:
+    """Score K candidates per sub-scene with `predictor`, lift the most confident and the first choice.
+
+    `perturbation` draws candidates 1..K-1 around the first choice (default `GraspPerturbation()`);
+    `planner_perturbation` (default none) perturbs the first choice itself, as `run_grasp_episode(env, seeds,
+    planner, planner_perturbation)` does, so the first choice's lift is the same attempt as in a collected dataset.
+    """
+    cfg = config or EpisodeConfig()
+    perturbation = perturbation or GraspPerturbation()
+    timings = {"reset": 0.0, "plan": 0.0, "score": 0.0, "predict": 0.0, "lift": 0.0}
+    t = time.perf_counter()
+    cmd = reset_episode(env, seeds)
+    timings["reset"] = time.perf_counter() - t
+    t = time.perf_counter()
+    first = plan_grasp(env, planner, planner_perturbation, seeds)
+    snap = save_episode_state(env)
+    cands = candidate_grasps(first, k, perturbation, seeds)
+    timings["plan"] = time.perf_counter() - t
+
+    probs, reasons = [], []
+    for cand in cands:
+        t = time.perf_counter()
+        restore_episode_state(env, snap)
+        ex = execute_grasp(env, cand, cfg, cmd)
+        timings["score"] += time.perf_counter() - t
+        t = time.perf_counter()
+        batch = episode_sample(env, seeds, ex, torch.zeros_like(ex.unstable))
+        batch.pop(keys.LABEL)  # not known before the lift
+        probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
+        reasons.append(reject_reasons(ex, cfg))
+        timings["predict"] += time.perf_counter() - t
+    prob = np.stack(probs, axis=1)  # [B,K]
+    reason = [list(r) for r in zip(*reasons, strict=True)]  # [B][K]
+    score, chosen = choose(
+        prob, np.array([[r == "" for r in row] for row in reason], dtype=bool).reshape(prob.shape)
+    )
+
+    def lift(idx: np.ndarray) -> np.ndarray:
+        restore_episode_state(env, snap)
+        g = _pick(cands, torch.as_tensor(idx, device=first.center.device))
+        ex = execute_grasp(env, g, cfg, cmd)
+        return lift_and_label(env, ex, cfg).cpu().numpy().astype(bool)
+
+    t = time.perf_counter()
+    pred_label = lift(chosen)
+    # restores are exact (tested), so a first choice that was also chosen everywhere need not be lifted twice
+    plan_label = pred_label.copy() if (chosen == 0).all() else lift(np.zeros_like(chosen))
+    timings["lift"] = time.perf_counter() - t
+    base = env.unwrapped
+    return SelectionResult(
+        seeds=[int(s) for s in seeds],
+        object_id=list(base.sub_object_ids),
+        candidates=torch.stack([c.as_array() for c in cands], dim=1).cpu().numpy(),
+        probability=prob,
+        score=score,
+        reject_reason=reason,
+        chosen=chosen,
+        predictor_label=pred_label,
+        planner_label=plan_label,
+        timings=timings,
+    )
+
+
+# ------------------------------------------------------------------------------------------------ evaluation
+def _rates(results: list[tuple[bool, bool, bool]]) -> dict[str, Any]:
+    n = len(results)
+    arr = np.array(results, dtype=float).reshape(n, 3)
+    mean = arr.mean(0) if n else np.full(3, float("nan"))
+    return {
+        "episodes": n,
+        "planner_success": float(mean[0]),
+        "predictor_success": float(mean[1]),
+        "chose_first_share": float(mean[2]),
+    }
+
+
+def evaluate_selection(
+    env_factory: Callable[[str], Any],
+    predictor: Predictor,
+    object_ids: Sequence[str] | Mapping[str, Sequence[str]],
+    episodes_per_object: int,
+    k: int = 8,
+    seed: int = 0,
+    planner: GraspPlanner | None = None,
+    perturbation: GraspPerturbation | None = None,
+    planner_perturbation: GraspPerturbation | None = None,
+    config: EpisodeConfig | None = None,
+    progress: bool = True,
+) -> dict:
+    """Success of the planner's first choice vs. the predictor's pick over `episodes_per_object` seeded episodes.
+
+    `object_ids`: a list (all "known") or {split: [ids]} (e.g. {"known": [...], "unknown": [...]}).
+    `env_factory(object_id)` builds the env for one object (its `num_envs` sub-scenes run episodes in parallel;
+    the caller closes nothing: envs are closed here). Episode seeds are `derive_seed(seed, "grasp_selection",
+    object, 0, episode)`, disjoint from the collection's seeds. Returns the `grasp_selection.json` dict.
+    """
+    from tqdm import tqdm
+
+    from maniskill_tactile.collect.seeds import derive_seed
+
+    if episodes_per_object < 1:
+        raise ValueError(f"episodes_per_object must be >= 1, got {episodes_per_object}")
+    splits = dict(object_ids) if isinstance(object_ids, Mapping) else {"known": list(object_ids)}
+    planner = planner or AnalyticPlanner()
+    total = episodes_per_object * sum(len(v) for v in splits.values())
+    bar = tqdm(total=total, desc="grasp selection", unit="episode", disable=not progress)
+    out: dict = {
+        "splits": {},
+        "k": int(k),
+        "seed": int(seed),
+        "episodes_per_object": int(episodes_per_object),
+    }
+    for split, ids in splits.items():
+        split_rows, per_object = [], {}
+        for oid in ids:
+            env = env_factory(oid)
+            rows = []
+            try:
+                b = env.unwrapped.num_envs
+                seeds = [
+                    derive_seed(seed, "grasp_selection", oid, 0.0, i) for i in range(episodes_per_object)
+                ]
+                for i in range(0, len(seeds), b):
+                    part = seeds[i : i + b]
+                    n = len(part)
+                    part = part + part[-1:] * (b - n)  # a batched env runs b episodes: pad, drop the padding
+                    r = select_grasps(
+                        env, predictor, planner, part, k, perturbation, config, planner_perturbation
+                    )
+                    rows += [
+                        (bool(r.planner_label[j]), bool(r.predictor_label[j]), bool(r.chosen[j] == 0))
+                        for j in range(n)
+                    ]
+                    bar.update(n)
+            finally:
+                env.close()
+            per_object[oid] = _rates(rows)
+            split_rows += rows
+            log.info("%s/%s: %s", split, oid, per_object[oid])
+        out["splits"][split] = {**_rates(split_rows), "per_object": per_object}
+    bar.close()
+    return out

@@ -1,0 +1,176 @@
+"""Grasp selection by a predictor: candidate draws, the choice rule, exact state restore, the episode phases."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import maniskill_tactile  # noqa: F401
+from maniskill_tactile import keys
+from maniskill_tactile.grasp.episode import (
+    episode_sample,
+    execute_grasp,
+    lift_and_label,
+    plan_grasp,
+    reject_reasons,
+    reset_episode,
+    run_grasp_episode,
+)
+from maniskill_tactile.grasp.planner import AnalyticPlanner, Grasp, GraspPerturbation
+from maniskill_tactile.grasp.selection import (
+    _pick,
+    candidate_grasps,
+    choose,
+    evaluate_selection,
+    restore_episode_state,
+    save_episode_state,
+    select_grasps,
+)
+
+LIGHT_BOX = "box:60x30x60@0.1"
+# small enough that the candidates around a centred grasp on the 30 mm faces mostly stay valid
+CANDIDATES = GraspPerturbation(position_std=0.004, yaw_std=0.3, height_std=0.002, seed=5)
+
+
+def _grasp(b=2):
+    return Grasp(
+        center=torch.tensor([[0.01, -0.02, 0.04]] * b),
+        yaw=torch.zeros(b),
+        height=torch.full((b,), 0.06),
+        width=torch.full((b,), 0.04),
+        quality=torch.ones(b),
+    )
+
+
+def test_candidates_are_seeded_and_start_with_the_first_choice():
+    first = _grasp()
+    a = candidate_grasps(first, 4, CANDIDATES, [1, 2])
+    b = candidate_grasps(first, 4, CANDIDATES, [1, 2])
+    assert len(a) == 4 and a[0] is first
+    arr = torch.stack([g.as_array() for g in a])  # [K,B,6]
+    torch.testing.assert_close(arr, torch.stack([g.as_array() for g in b]))
+    assert len({tuple(x) for x in arr[:, 0, :4].tolist()}) == 4  # K distinct candidates
+    # sub-scene 1's draws depend on its own seed only
+    c = candidate_grasps(_grasp(1), 4, CANDIDATES, [2])
+    torch.testing.assert_close(arr[:, 1], torch.stack([g.as_array()[0] for g in c]))
+    with pytest.raises(ValueError, match="k"):
+        candidate_grasps(first, 0, CANDIDATES, [1, 2])
+
+
+def test_pick_gathers_one_candidate_per_sub_scene():
+    cands = candidate_grasps(_grasp(3), 3, CANDIDATES, [1, 2, 3])
+    g = _pick(cands, torch.tensor([2, 0, 1]))
+    for i, j in enumerate([2, 0, 1]):
+        torch.testing.assert_close(g.as_array()[i], cands[j].as_array()[i])
+
+
+def test_choice_is_the_argmax_over_valid_candidates():
+    prob = np.array([[0.2, 0.9, 0.5], [0.3, 0.1, 0.2], [0.4, 0.4, 0.1]])
+    valid = np.array([[True, False, True], [False, False, False], [True, True, True]])
+    score, chosen = choose(prob, valid)
+    assert chosen.tolist() == [2, 0, 0]  # rejected 0.9 never chosen; all rejected -> raw argmax; tie -> first
+    assert math.isinf(score[0, 1]) and score[0, 1] < 0
+    np.testing.assert_array_equal(score[1], prob[1])
+
+
+# ------------------------------------------------------------------------------------------------ simulator
+class YawPredictor:
+    """P(success) a known function of the grasp it is shown: highest for the candidate with the largest yaw."""
+
+    def __init__(self):
+        self.calls = []
+
+    def predict(self, batch):
+        assert keys.LABEL not in batch  # the label is not known before the lift
+        self.calls.append(batch[keys.GRASP].copy())
+        return 1.0 / (1.0 + np.exp(-4.0 * batch[keys.GRASP][:, 3]))
+
+
+def _make(object_id=LIGHT_BOX):
+    return gym.make(
+        "TactileGraspStability-v1",
+        obs_mode="none",
+        control_mode="pd_joint_pos",
+        object_ids=[object_id],
+        object_scales=[1.0],
+        tactile=dict(backend="raycast"),
+        side_camera_size=64,
+    )
+
+
+@pytest.fixture(scope="module")
+def light():
+    e = _make()
+    yield e
+    e.close()
+
+
+@pytest.mark.sim
+def test_selection_lifts_the_predictors_argmax(light):
+    pred = YawPredictor()
+    r = select_grasps(light, pred, AnalyticPlanner(), [11], k=4, perturbation=CANDIDATES)
+    assert r.candidates.shape == (1, 4, 6) and r.probability.shape == (1, 4)
+    # the predictor was shown each candidate's own capture, in order
+    np.testing.assert_allclose(np.concatenate(pred.calls)[:, 3], r.candidates[0, :, 3], atol=1e-6)
+    valid = np.array([x == "" for x in r.reject_reason[0]])
+    assert valid.sum() >= 2, r.reject_reason  # else the test would not tell an argmax from a default
+    yaw = np.where(valid, r.candidates[0, :, 3], -np.inf)
+    assert int(r.chosen[0]) == int(np.argmax(yaw))
+    np.testing.assert_allclose(r.probability[0], 1 / (1 + np.exp(-4 * r.candidates[0, :, 3])), rtol=1e-5)
+    assert r.predictor_label.dtype == bool and r.planner_label.shape == (1,)
+
+
+@pytest.mark.sim
+def test_state_restore_replays_the_same_capture(light):
+    cmd = reset_episode(light, [12])
+    first = plan_grasp(light, AnalyticPlanner())
+    snap = save_episode_state(light)
+    cand = candidate_grasps(first, 2, CANDIDATES, [12])[1]
+    samples, base = [], light.unwrapped
+    for _ in range(2):
+        restore_episode_state(light, snap)
+        obj = base.obj.pose.raw_pose.clone()
+        assert torch.isnan(base._lift_start).all()  # the previous lift's mark is undone
+        ex = execute_grasp(light, cand, commander=cmd)
+        samples.append(episode_sample(light, [12], ex, torch.zeros(1, dtype=torch.bool)))
+        lift_and_label(light, ex)  # move everything far from the saved state before restoring again
+    torch.testing.assert_close(obj, snap.sim["actors"][base.obj.name][:, :7])
+    for k in (keys.PAD_FORCE, keys.GRIPPER_WIDTH, keys.OBJECT_POSE, keys.TACTILE_LEFT_RGB, keys.SIDE_DEPTH):
+        np.testing.assert_array_equal(samples[0][k], samples[1][k], err_msg=k)
+
+
+@pytest.mark.sim
+def test_run_grasp_episode_is_the_composition_of_its_phases(light):
+    pert = GraspPerturbation(seed=3)
+    r = run_grasp_episode(light, [13], AnalyticPlanner(), pert)
+    cmd = reset_episode(light, [13])
+    ex = execute_grasp(light, plan_grasp(light, AnalyticPlanner(), pert, [13]), commander=cmd)
+    label = lift_and_label(light, ex)
+    s = episode_sample(light, [13], ex, label)
+    assert reject_reasons(ex) == r.reject_reason and label.tolist() == r.label.tolist()
+    assert set(s) == set(r.sample)
+    for k, v in r.sample.items():
+        np.testing.assert_array_equal(s[k], v, err_msg=k)
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+def test_evaluate_selection_reports_both_splits():
+    out = evaluate_selection(
+        lambda oid: _make(oid),
+        YawPredictor(),
+        {"known": [LIGHT_BOX], "unknown": ["box:50x30x50@0.1"]},
+        episodes_per_object=2,
+        k=2,
+        perturbation=CANDIDATES,
+        progress=False,
+    )
+    assert out["k"] == 2 and set(out["splits"]) == {"known", "unknown"}
+    for split in out["splits"].values():
+        assert split["episodes"] == 2
+        (obj,) = split["per_object"].values()
+        assert obj["planner_success"] == split["planner_success"]
+        for key in ("planner_success", "predictor_success"):
+            assert split[key] in (0.0, 0.5, 1.0)
