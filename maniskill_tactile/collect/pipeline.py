@@ -21,8 +21,14 @@ STAGES = ("all", "select", "collect", "merge")
 
 def settings_from_cfg(cfg: DictConfig) -> Settings:
     sel, col = cfg.selection, cfg.collection
+    try:
+        out = str(cfg.out)
+    except Exception as e:  # the default interpolates ${hydra:...}, which a composed (non-CLI) config lacks
+        raise ValueError(
+            f"collect: set out=<dataset folder> (the default {cfg._get_node('out')} needs the CLI)"
+        ) from e
     return Settings(
-        out=str(cfg.out),
+        out=out,
         seed=int(cfg.seed),
         scales=tuple(float(x) for x in sel.scales),
         selection=bool(sel.enabled),
