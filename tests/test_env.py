@@ -121,3 +121,33 @@ def test_planners_read_the_overhead_camera(env):
     torch.manual_seed(0)
     gg = GGCNNPlanner(None).plan(depth, cam["intrinsic"], cam["cam2world"])  # random weights: shapes only
     assert gg.center.shape == (1, 3) and (gg.center[0, :2].abs() < 0.3).all()
+
+
+@pytest.mark.parametrize("object_id, scale", [(LIGHT_BOX, 1.0), ("cylinder:60x120@0.2", 1.0)])
+def test_raycast_overhead_depth_matches_the_render(object_id, scale):
+    # the CPU default ray casts the overhead camera: it must see what the render sees, table and object alike
+    e = gym.make("TactileGraspStability-v1", obs_mode="none", object_ids=[object_id], object_scales=[scale],
+                 overhead_depth_source="render")
+    base = e.unwrapped
+    for seed in (0, 7):
+        e.reset(seed=seed)
+        base.overhead_depth_source = "render"
+        rendered = base.capture_overhead_depth()[keys.DEPTH]
+        base.overhead_depth_source = "raycast"
+        cast = base.capture_overhead_depth()[keys.DEPTH]
+        assert cast.shape == rendered.shape and cast.dtype == torch.float32
+        err = (cast - rendered).abs()
+        obj_px = rendered < 0.64  # standing above the table (0.65 m away)
+        # the object without its 2-pixel silhouette band, where the two tessellations (SAPIEN's visual cylinder,
+        # trimesh's 48-gon) may see table on one side and object on the other
+        inner = -torch.nn.functional.max_pool2d(-obj_px.float()[None], 5, stride=1, padding=2)[0] > 0.5
+        assert inner.sum() > 200
+        assert float(err.median()) < 1e-4
+        assert float((err < 1e-3).float().mean()) > 0.99  # only silhouette-edge pixels may differ
+        assert float((err[inner] < 1e-3).float().mean()) > 0.99
+    e.close()
+
+
+def test_overhead_depth_source_is_checked():
+    with pytest.raises(ValueError, match="overhead_depth_source"):
+        gym.make("TactileGraspStability-v1", object_ids=[LIGHT_BOX], object_scales=[1.0], overhead_depth_source="x")

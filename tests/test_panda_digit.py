@@ -100,3 +100,25 @@ def test_grasp_happens_on_the_gel(env):
 
     for side in keys.TACTILE_SENSORS:
         assert model.deformed_pixel_count(obs[side][keys.DEFORMATION]).item() > model.VALID_MIN_PIXELS
+
+
+@pytest.mark.sim
+def test_cpu_pad_force_path_matches_maniskill_pairwise_query(env):
+    # the one-pass CPU contact sum must equal ManiSkill's per-pad pairwise query, vectors and normals alike
+    agent, obj = env.agent, env.obj
+    for body in obj._bodies:
+        body.disable_gravity = True
+    center = (agent.pad_links[0].pose.p + agent.pad_links[1].pose.p) / 2
+    obj.set_pose(type(obj.pose).create_from_pq(p=center, q=torch.tensor([[1.0, 0, 0, 0]])))
+    action = torch.tensor(np.r_[agent.robot.get_qpos()[0, :7].numpy(), -1.0], dtype=torch.float32)[None]
+    for _ in range(20):
+        env.step(action)
+    ref = torch.stack([env.scene.get_pairwise_contact_forces(pad, obj) for pad in agent.pad_links], dim=1)
+    assert torch.linalg.norm(ref, dim=-1).min() > 1.0  # both pads really touch, so the check is not 0 == 0
+    assert torch.allclose(agent.pad_contact_forces(obj), ref.float(), atol=1e-4)
+    ref_normals = torch.stack(
+        [-agent.pad_links[0].pose.to_transformation_matrix()[..., :3, 1],
+         agent.pad_links[1].pose.to_transformation_matrix()[..., :3, 1]], dim=1)
+    assert torch.allclose(agent.pad_normals(), ref_normals.float(), atol=1e-5)
+    # the robot's own fingers touch nothing: a non-pad body pair gives zero
+    assert torch.linalg.norm(env.scene.get_pairwise_contact_forces(agent.finger1_link, obj)).item() < 1e-3

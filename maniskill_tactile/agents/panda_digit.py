@@ -7,6 +7,7 @@ its -y axis, the right pad's is +y.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.panda.panda import Panda
@@ -62,13 +63,45 @@ class PandaDigit(Panda):
 
     def pad_normals(self) -> torch.Tensor:
         """``[B, 2, 3]`` world-frame outward normals of the (left, right) gel surfaces (towards the object)."""
+        if not self.scene.gpu_sim_enabled:
+            # CPU: read the poses straight from SAPIEN (ManiSkill's batched Pose costs ~0.5 ms per link here)
+            normals = np.array(
+                [
+                    [sign * obj.entity_pose.to_transformation_matrix()[:3, 1] for obj in pad._objs]
+                    for sign, pad in zip((-1.0, 1.0), self._pad_links, strict=True)
+                ]
+            )  # [2, B, 3]
+            return torch.from_numpy(normals.transpose(1, 0, 2)).float().to(self.device)
         left = self._pad_links[0].pose.to_transformation_matrix()[..., :3, 1]
         right = self._pad_links[1].pose.to_transformation_matrix()[..., :3, 1]
         return torch.stack((-left, right), dim=1)
 
     def pad_contact_forces(self, actor: Actor | Link) -> torch.Tensor:
         """``[B, 2, 3]`` contact force vectors (N) that ``actor`` exerts on the (left, right) pad."""
+        if not self.scene.gpu_sim_enabled:
+            return self._pad_contact_forces_cpu(actor)
         return torch.stack([self.scene.get_pairwise_contact_forces(pad, actor) for pad in self._pad_links], dim=1)
+
+    def _pad_contact_forces_cpu(self, actor: Actor | Link) -> torch.Tensor:
+        """CPU physics: one pass over ``px.get_contacts()`` for both pads, the same sums as ManiSkill's
+        ``get_pairwise_contact_forces`` (which walks the whole contact list once per pad, in Python)."""
+        px = self.scene.px
+        pads = [pad._bodies[0].entity for pad in self._pad_links]
+        obj = actor._bodies[0].entity
+        total = np.zeros((2, 3))
+        for contact in px.get_contacts():
+            e0, e1 = contact.bodies[0].entity, contact.bodies[1].entity
+            if e1 == obj:
+                pad, sign = e0, 1.0  # the impulse is the one applied on bodies[0]
+            elif e0 == obj:
+                pad, sign = e1, -1.0
+            else:
+                continue
+            for i, p in enumerate(pads):
+                if pad == p:
+                    total[i] += sign * np.sum([point.impulse for point in contact.points], axis=0)
+                    break
+        return torch.from_numpy(total / px.timestep)[None].float().to(self.device)
 
     def pad_forces(self, actor: Actor | Link) -> torch.Tensor:
         """``[B, 2]`` float32 normal force (N) ``actor`` presses into the (left, right) gel; 0 when pulling away."""

@@ -60,6 +60,7 @@ class TactileGraspStabilityEnv(BaseEnv):
         tactile: dict | None = None,
         side_camera_size: int = 224,
         overhead_camera_size: int = 300,
+        overhead_depth_source: str | None = None,
         workspace: float = 0.1,
         object_friction: float | None = None,
         settle_time: float = 0.1,
@@ -86,6 +87,12 @@ class TactileGraspStabilityEnv(BaseEnv):
         self.tactile_kwargs = dict(tactile or {})
         self.side_camera_size = int(side_camera_size)
         self.overhead_camera_size = int(overhead_camera_size)
+        if overhead_depth_source not in (None, "render", "raycast"):
+            raise ValueError(
+                f"TactileGraspStability-v1: overhead_depth_source must be None, 'render' or 'raycast', "
+                f"got {overhead_depth_source!r}"
+            )
+        self._overhead_source_arg = overhead_depth_source
         self.workspace = float(workspace)
         self.object_friction = None if object_friction is None else float(object_friction)
         self.settle_time = float(settle_time)
@@ -148,6 +155,11 @@ class TactileGraspStabilityEnv(BaseEnv):
         self.sub_mesh_sources = built.mesh_sources
         self.object_rest_z = torch.tensor(built.rest_heights, dtype=torch.float32, device=self.device)
         self.object_masses = torch.tensor(built.masses, dtype=torch.float32, device=self.device)
+        self._object_meshes = built.meshes
+        # planning depth: ray cast where rendering runs on a CPU (lavapipe renders the whole scene, ~10x slower)
+        self.overhead_depth_source = self._overhead_source_arg or (
+            "render" if self.backend.render_device.is_cuda() else "raycast"
+        )
         tactile = dict(self.tactile_kwargs)
         # unless told otherwise: cameras where a GPU renders, ray casting on a CPU (4 fewer renders per capture)
         tactile.setdefault("backend", "camera" if self.backend.render_device.is_cuda() else "raycast")
@@ -211,26 +223,29 @@ class TactileGraspStabilityEnv(BaseEnv):
         self._lift_start = torch.stack([self.obj.pose.p[:, 2], self.agent.tcp.pose.p[:, 2]], dim=1).clone()
 
     def evaluate(self) -> dict:
-        obj_p = self.obj.pose.p
+        # runs on every control step (BaseEnv.get_info): read each pose once, keep the tensor work small
+        obj_pose = self.obj.pose.raw_pose
+        obj_p = obj_pose[:, :3]
+        tcp_z = self.agent.tcp.pose.p[:, 2]
         obj_rise = obj_p[:, 2] - self._lift_start[:, 0]
-        grip_rise = self.agent.tcp.pose.p[:, 2] - self._lift_start[:, 1]
+        grip_rise = tcp_z - self._lift_start[:, 1]
         lifted = grip_rise >= self.min_lift  # False while NaN (lift not started)
         success = lifted & (obj_rise >= self.success_ratio * grip_rise)
         init = self._init_obj_pose
         shift = torch.linalg.norm(obj_p[:, :2] - init[:, :2], dim=1)
         # tilt = angle between the object's current and initial z axes (|q0 . q| ignores yaw only approximately,
         # so compare the rotated z axes directly)
-        z_now = scene_parts.quat_z_axis(self.obj.pose.q)
+        z_now = scene_parts.quat_z_axis(obj_pose[:, 3:])
         z_init = scene_parts.quat_z_axis(init[:, 3:])
         tilt = torch.arccos(torch.clamp((z_now * z_init).sum(1), -1.0, 1.0))
-        state = torch.cat([obj_p, self.agent.robot.get_qpos()], dim=1)
+        finite = torch.isfinite(obj_pose).all(dim=1) & torch.isfinite(self.agent.robot.get_qpos()).all(dim=1)
         return dict(
             success=success,
             obj_rise=obj_rise,
             grip_rise=grip_rise,
             obj_shift=shift,
             obj_tilt=tilt,
-            unstable=~torch.isfinite(state).all(dim=1) | (obj_p.abs() > 5.0).any(dim=1),
+            unstable=~finite | (obj_p.abs() > 5.0).any(dim=1),
         )
 
     def _get_obs_extra(self, info: dict):
@@ -256,17 +271,36 @@ class TactileGraspStabilityEnv(BaseEnv):
         return out
 
     def capture_overhead_depth(self) -> dict[str, torch.Tensor]:
-        """{DEPTH: [B,H,W] float32 metres along the optical axis (0 = nothing hit)} of the overhead camera."""
-        (pos,) = self._render_cameras([keys.OVERHEAD_CAMERA], ["Position"])[keys.OVERHEAD_CAMERA]
-        return {keys.DEPTH: -pos[..., 2].float()}
+        """{DEPTH: [B,H,W] float32 metres along the optical axis (0 = nothing hit)} of the overhead camera.
+
+        ``overhead_depth_source="render"`` renders the camera; ``"raycast"`` (the default on a CPU) casts the same
+        pixel rays at the object's surface mesh and the table plane (see ``scene_parts.raycast_overhead_depth``).
+        """
+        if self.overhead_depth_source == "render":
+            (pos,) = self._render_cameras([keys.OVERHEAD_CAMERA], ["Position"])[keys.OVERHEAD_CAMERA]
+            return {keys.DEPTH: -pos[..., 2].float()}
+        if getattr(self, "_overhead_rays", None) is None:
+            cam = self.overhead_camera_params()
+            k, c2w = cam["intrinsic"].cpu().numpy(), cam["cam2world"].cpu().numpy()
+            o = self.overhead_camera_size
+            self._overhead_rays = [scene_parts.overhead_rays(k[i], c2w[i], o, o) for i in range(len(k))]
+        poses = self.obj.pose.to_transformation_matrix().cpu().numpy()
+        maps = [
+            scene_parts.raycast_overhead_depth(mesh, poses[i], self._overhead_rays[i])
+            for i, mesh in enumerate(self._object_meshes)
+        ]
+        return {keys.DEPTH: torch.from_numpy(np.stack(maps)).to(self.device)}
 
     def overhead_camera_params(self) -> dict[str, torch.Tensor]:
         """{"intrinsic": [B,3,3], "cam2world": [B,4,4] OpenCV convention (x right, y down, z forward)}."""
-        p = self.scene.sensors[keys.OVERHEAD_CAMERA].get_params()
-        ext = p["extrinsic_cv"]
-        world2cam = torch.eye(4, device=ext.device).repeat(ext.shape[0], 1, 1)
-        world2cam[:, :3, :] = ext
-        return dict(intrinsic=p["intrinsic_cv"], cam2world=torch.linalg.inv(world2cam))
+        if getattr(self, "_overhead_params", None) is None:
+            # the overhead camera is fixed in the world: its parameters never change, compute them once
+            p = self.scene.sensors[keys.OVERHEAD_CAMERA].get_params()
+            ext = p["extrinsic_cv"]
+            world2cam = torch.eye(4, device=ext.device).repeat(ext.shape[0], 1, 1)
+            world2cam[:, :3, :] = ext
+            self._overhead_params = dict(intrinsic=p["intrinsic_cv"], cam2world=torch.linalg.inv(world2cam))
+        return {k: v.clone() for k, v in self._overhead_params.items()}
 
     def capture_sample(self) -> dict[str, Any]:
         """Render the side camera and both tactile pads now (the only render of an attempt besides planning).

@@ -178,3 +178,68 @@ def quat_z_axis(q: torch.Tensor) -> torch.Tensor:
     """[B,3] the body z axis in world for wxyz quaternions [B,4]."""
     w, x, y, z = q.unbind(-1)
     return torch.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], dim=-1)
+
+
+# --------------------------------------------------------------------------------------------------------------
+@dataclass
+class OverheadRays:
+    """The overhead camera's pixel rays (world frame), built once per camera: see ``raycast_overhead_depth``."""
+
+    origin: np.ndarray  # [3] camera centre
+    dirs: np.ndarray  # [H, W, 3] float32, camera-frame z = 1, so a hit's ray parameter is its optical-axis depth
+    table_depth: np.ndarray  # [H, W] float32 depth of the table plane (0 where the ray never reaches it)
+    rot: np.ndarray  # [3, 3] camera -> world rotation
+    intrinsic: np.ndarray  # [3, 3] OpenCV K
+
+
+def overhead_rays(intrinsic: np.ndarray, cam2world: np.ndarray, height: int, width: int, table_z: float = 0.0):
+    """Pinhole rays of an ``height x width`` OpenCV camera (pixel centres at +0.5) and the table plane's depth."""
+    k, c2w = np.asarray(intrinsic, dtype=np.float64), np.asarray(cam2world, dtype=np.float64)
+    v, u = np.meshgrid(np.arange(height) + 0.5, np.arange(width) + 0.5, indexing="ij")
+    ray_cam = np.stack(((u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones_like(u)), axis=-1)
+    dirs = ray_cam @ c2w[:3, :3].T
+    origin = c2w[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_table = (table_z - origin[2]) / dirs[..., 2]
+    table = np.where(np.isfinite(t_table) & (t_table > 0), t_table, 0.0).astype(np.float32)
+    return OverheadRays(origin, dirs.astype(np.float32), table, c2w[:3, :3], k)
+
+
+def raycast_overhead_depth(mesh: trimesh.Trimesh, obj_pose: np.ndarray, rays: OverheadRays) -> np.ndarray:
+    """``[H, W]`` float32 depth (m, along the optical axis) of one object standing on the table plane.
+
+    The CPU stand-in for rendering the overhead camera (a lavapipe render of the whole scene costs ~50-100 ms, this
+    a few ms): the camera's pixel ``rays`` hit the object's surface mesh (actor frame, placed by the 4x4
+    ``obj_pose``) or else the table plane. Nothing else may be in view (the robot waits folded outside the image
+    before planning); ``test_env`` checks this against the render.
+    """
+    from embreex import mesh_construction, rtcore_scene  # the tactile ray caster's dependency
+
+    depth = rays.table_depth.copy()
+    height, width = depth.shape
+    if len(mesh.faces) == 0:
+        return depth
+    verts = mesh.vertices @ obj_pose[:3, :3].T + obj_pose[:3, 3]
+    # cast only the rays inside the object's image bounding box; all others see the table
+    cam_pts = (verts - rays.origin) @ rays.rot  # world -> camera frame (the rotation is orthonormal)
+    if (cam_pts[:, 2] > 1e-6).all():
+        k = rays.intrinsic
+        pu = k[0, 0] * cam_pts[:, 0] / cam_pts[:, 2] + k[0, 2]
+        pv = k[1, 1] * cam_pts[:, 1] / cam_pts[:, 2] + k[1, 2]
+        c0, c1 = max(0, int(np.floor(pu.min()))), min(width, int(np.ceil(pu.max())) + 1)
+        r0, r1 = max(0, int(np.floor(pv.min()))), min(height, int(np.ceil(pv.max())) + 1)
+        if c1 <= c0 or r1 <= r0:
+            return depth
+    else:  # the object reaches behind the camera plane: cast everything
+        r0, r1, c0, c1 = 0, height, 0, width
+    scene = rtcore_scene.EmbreeScene()
+    mesh_construction.TriangleMesh(
+        scene, np.ascontiguousarray(verts, dtype=np.float32), np.ascontiguousarray(mesh.faces, dtype=np.int32)
+    )
+    d = np.ascontiguousarray(rays.dirs[r0:r1, c0:c1].reshape(-1, 3))
+    o = np.ascontiguousarray(np.broadcast_to(rays.origin.astype(np.float32), d.shape))
+    hit = scene.run(o, d, output=1)
+    t_obj = np.where(hit["primID"] >= 0, hit["tfar"], np.inf).reshape(r1 - r0, c1 - c0)
+    box = depth[r0:r1, c0:c1]
+    depth[r0:r1, c0:c1] = np.where(t_obj < np.where(box > 0, box, np.inf), t_obj, box)
+    return depth
