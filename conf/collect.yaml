@@ -22,7 +22,7 @@ selection:
   min_success: 0.25    # keep an object if some scale has success share > this
   tactile_attempts: 150  # ... and a valid two-pad reading within this many attempts at its best scale
   skip_unfit_scales: true  # scales at which the object is wider than the open gripper get 0 attempts
-  fixed_scale: null    # scale for every object when enabled=false
+  fixed_scale: null    # scale for every object when enabled=false ("default": each object's catalog default)
   scales_file: null    # YAML object -> scale (e.g. an edited selection/scales.yaml); overrides selection
 
 collection:

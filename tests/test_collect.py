@@ -333,3 +333,18 @@ def test_real_episode_end_to_end(tmp_path):
     summary = collect(cfg, command="pytest")
     assert summary.attempts == 2
     assert (tmp_path / "README.md").exists() and (tmp_path / "index.csv").exists()
+
+
+def test_selection_off_with_catalog_default_scales(conf_dir, tmp_path):
+    from maniskill_tactile.objects.catalog import get_spec
+
+    ids = ["005_tomato_soup_can", "054_softball"]
+    (conf_dir / "objects" / "two_real.yaml").write_text(
+        f"ids: {ids}\nsource: auto\nycb_root: null\nscales: [0.6, 0.7, 0.8, 0.9]\n"
+    )
+    with initialize_config_dir(config_dir=str(conf_dir), version_base=None):
+        cfg = compose("collect", overrides=["objects=two_real", f"out={tmp_path}", *TINY,
+                                            "selection.enabled=false", "selection.fixed_scale=default"])
+    collect(cfg)
+    scales = {r["object_id"]: float(r["scale"]) for r in index_rows(tmp_path)}
+    assert scales == pytest.approx({i: get_spec(i).default_scale for i in ids})

@@ -37,7 +37,7 @@ def settings_from_cfg(cfg: DictConfig) -> Settings:
         min_success=float(sel.min_success),
         tactile_attempts=int(sel.tactile_attempts),
         skip_unfit_scales=bool(sel.get("skip_unfit_scales", True)),
-        fixed_scale=None if sel.fixed_scale is None else float(sel.fixed_scale),
+        fixed_scale=sel.fixed_scale if sel.fixed_scale in (None, "default") else float(sel.fixed_scale),
         scales_file=None if sel.scales_file is None else str(sel.scales_file),
         valid_per_object=int(col.valid_per_object),
         max_attempts_per_object=int(col.max_attempts_per_object),

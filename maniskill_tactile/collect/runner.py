@@ -49,7 +49,7 @@ class Settings:
     min_success: float = 0.25
     tactile_attempts: int = 150
     skip_unfit_scales: bool = True  # scales at which the object cannot fit the open gripper get 0 attempts
-    fixed_scale: float | None = None  # used when selection is off
+    fixed_scale: float | str | None = None  # used when selection is off; "default" = catalog default scale
     scales_file: str | None = None  # object -> scale; overrides selection
     valid_per_object: int = 500
     max_attempts_per_object: int = 1500
@@ -134,9 +134,15 @@ class ObjectWorker:
         elif not s.selection:
             if s.fixed_scale is None:
                 raise ValueError(
-                    "selection.enabled=false needs selection.fixed_scale (or selection.scales_file)"
+                    "selection.enabled=false needs selection.fixed_scale (a number or 'default') "
+                    "or selection.scales_file"
                 )
-            d = Decision(obj, float(s.fixed_scale), "fixed")
+            if s.fixed_scale == "default":  # the catalog's default scale of each object
+                from maniskill_tactile.objects.catalog import get_spec
+
+                d = Decision(obj, float(get_spec(obj).default_scale), "catalog_default")
+            else:
+                d = Decision(obj, float(s.fixed_scale), "fixed")
         else:
             self.report("sel_start", obj, len(s.scales) * s.selection_attempts)
             stats = []
