@@ -73,6 +73,32 @@ def test_choice_is_the_argmax_over_valid_candidates():
     assert chosen.tolist() == [2, 0, 0]  # rejected 0.9 never chosen; all rejected -> raw argmax; tie -> first
     assert math.isinf(score[0, 1]) and score[0, 1] < 0
     np.testing.assert_array_equal(score[1], prob[1])
+    # the filter-only baseline is the same rule on equal scores: the first valid candidate
+    _, first_valid = choose(np.zeros((4, 3)), np.vstack([valid, [False, True, True]]))
+    assert first_valid.tolist() == [0, 0, 0, 1]
+
+
+def test_objects_and_splits_come_from_the_dataset_index(tmp_path):
+    from lightning_module.select_grasps import objects_from_dataset
+
+    rows = ["sample_id,object_id,scale,label,shard,row,seed,split"]
+    rows += [
+        f"{i},{o},{s},1,x.h5,{i},{i},{sp}"
+        for i, (o, s, sp) in enumerate(
+            [
+                ("b_box", 0.7, "known"),
+                ("a_can", 0.8, "known"),
+                ("b_box", 0.7, "known"),
+                ("c_cube", 0.6, "unknown"),
+            ]
+        )
+    ]
+    (tmp_path / "index.csv").write_text("\n".join(rows) + "\n")
+    splits, scales = objects_from_dataset(tmp_path)
+    assert splits == {"known": ["a_can", "b_box"], "unknown": ["c_cube"]}
+    assert scales == {"a_can": 0.8, "b_box": 0.7, "c_cube": 0.6}
+    with pytest.raises(FileNotFoundError, match="index.csv"):
+        objects_from_dataset(tmp_path / "nope")
 
 
 # ------------------------------------------------------------------------------------------------ simulator
@@ -119,7 +145,9 @@ def test_selection_lifts_the_predictors_argmax(light):
     yaw = np.where(valid, r.candidates[0, :, 3], -np.inf)
     assert int(r.chosen[0]) == int(np.argmax(yaw))
     np.testing.assert_allclose(r.probability[0], 1 / (1 + np.exp(-4 * r.candidates[0, :, 3])), rtol=1e-5)
-    assert r.predictor_label.dtype == bool and r.planner_label.shape == (1,)
+    assert r.predictor_label.dtype == bool and r.planner_label.shape == r.filter_label.shape == (1,)
+    if int(r.chosen[0]) == int(np.argmax(valid)):  # the same candidate lifted for both arms
+        assert r.filter_label.tolist() == r.predictor_label.tolist()
 
 
 @pytest.mark.sim
@@ -172,5 +200,5 @@ def test_evaluate_selection_reports_both_splits():
         assert split["episodes"] == 2
         (obj,) = split["per_object"].values()
         assert obj["planner_success"] == split["planner_success"]
-        for key in ("planner_success", "predictor_success"):
+        for key in ("planner_success", "predictor_success", "filter_success"):
             assert split[key] in (0.0, 0.5, 1.0)

@@ -138,6 +138,7 @@ class SelectionResult:
     chosen: np.ndarray  # [B] int, argmax of score
     predictor_label: np.ndarray  # [B] bool, lift of the chosen candidate
     planner_label: np.ndarray  # [B] bool, lift of candidate 0
+    filter_label: np.ndarray  # [B] bool, lift of the first valid candidate (validity filter, no predictor)
     timings: dict[str, float] = field(default_factory=dict)
 
 
@@ -183,20 +184,27 @@ def select_grasps(
         timings["predict"] += time.perf_counter() - t
     prob = np.stack(probs, axis=1)  # [B,K]
     reason = [list(r) for r in zip(*reasons, strict=True)]  # [B][K]
-    score, chosen = choose(
-        prob, np.array([[r == "" for r in row] for row in reason], dtype=bool).reshape(prob.shape)
-    )
+    valid = np.array([[r == "" for r in row] for row in reason], dtype=bool).reshape(prob.shape)
+    score, chosen = choose(prob, valid)
+
+    # the filter-only baseline: the first candidate the validity rule keeps (what the predictor's ranking adds
+    # beyond rejecting invalid grasps is predictor_label vs. filter_label)
+    _, first_valid = choose(np.zeros_like(prob), valid)
+    lifted: dict[tuple, np.ndarray] = {}
 
     def lift(idx: np.ndarray) -> np.ndarray:
-        restore_episode_state(env, snap)
-        g = _pick(cands, torch.as_tensor(idx, device=first.center.device))
-        ex = execute_grasp(env, g, cfg, cmd)
-        return lift_and_label(env, ex, cfg).cpu().numpy().astype(bool)
+        # restores are exact (tested), so the same candidates need not be lifted twice
+        if tuple(idx.tolist()) not in lifted:
+            restore_episode_state(env, snap)
+            g = _pick(cands, torch.as_tensor(idx, device=first.center.device))
+            ex = execute_grasp(env, g, cfg, cmd)
+            lifted[tuple(idx.tolist())] = lift_and_label(env, ex, cfg).cpu().numpy().astype(bool)
+        return lifted[tuple(idx.tolist())]
 
     t = time.perf_counter()
     pred_label = lift(chosen)
-    # restores are exact (tested), so a first choice that was also chosen everywhere need not be lifted twice
-    plan_label = pred_label.copy() if (chosen == 0).all() else lift(np.zeros_like(chosen))
+    plan_label = lift(np.zeros_like(chosen))
+    filter_label = lift(first_valid)
     timings["lift"] = time.perf_counter() - t
     base = env.unwrapped
     return SelectionResult(
@@ -209,21 +217,20 @@ def select_grasps(
         chosen=chosen,
         predictor_label=pred_label,
         planner_label=plan_label,
+        filter_label=filter_label,
         timings=timings,
     )
 
 
 # ------------------------------------------------------------------------------------------------ evaluation
-def _rates(results: list[tuple[bool, bool, bool]]) -> dict[str, Any]:
-    n = len(results)
-    arr = np.array(results, dtype=float).reshape(n, 3)
-    mean = arr.mean(0) if n else np.full(3, float("nan"))
-    return {
-        "episodes": n,
-        "planner_success": float(mean[0]),
-        "predictor_success": float(mean[1]),
-        "chose_first_share": float(mean[2]),
-    }
+RATES = ("planner_success", "predictor_success", "filter_success", "chose_first_share")
+
+
+def _rates(rows: list[tuple[bool, ...]]) -> dict[str, Any]:
+    """Episode count and the mean of each RATES column over `rows`."""
+    arr = np.array(rows, dtype=float).reshape(len(rows), len(RATES))
+    mean = arr.mean(0) if len(rows) else np.full(len(RATES), float("nan"))
+    return {"episodes": len(rows), **{k: float(m) for k, m in zip(RATES, mean, strict=True)}}
 
 
 def evaluate_selection(
@@ -279,10 +286,8 @@ def evaluate_selection(
                     r = select_grasps(
                         env, predictor, planner, part, k, perturbation, config, planner_perturbation
                     )
-                    rows += [
-                        (bool(r.planner_label[j]), bool(r.predictor_label[j]), bool(r.chosen[j] == 0))
-                        for j in range(n)
-                    ]
+                    cols = (r.planner_label, r.predictor_label, r.filter_label, r.chosen == 0)
+                    rows += [tuple(bool(c[j]) for c in cols) for j in range(n)]
                     bar.update(n)
             finally:
                 env.close()
