@@ -249,7 +249,7 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
     if dataset is not None:
         from maniskill_tactile.collect.viewer import render_grid  # noqa: PLC0415 - optional dependency on the dataset
 
-        render_grid(dataset, out / "samples.png", per_object=1, max_objects=6)
+        render_grid(dataset, per_object=1, out=out / "samples.png")
         md.append("\n## Samples (Fig. 1 style)\n\n![samples](samples.png)\n")
     (out / "report.md").write_text("".join(md))
     log.info("report written to %s", out / "report.md")

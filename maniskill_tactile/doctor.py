@@ -37,7 +37,15 @@ def _version(mod: str) -> str:
         m = importlib.import_module(mod)
     except Exception as e:  # noqa: BLE001 - report any import failure, do not crash the doctor
         return f"not importable ({type(e).__name__}: {e})"
-    return getattr(m, "__version__", "?")
+    version = getattr(m, "__version__", None)
+    if version is None:  # e.g. coacd has no __version__: ask the installed distribution
+        from importlib.metadata import PackageNotFoundError, version as dist_version
+
+        try:
+            version = dist_version(mod)
+        except PackageNotFoundError:
+            version = "?"
+    return version
 
 
 def report() -> list[tuple[str, str]]:
