@@ -27,7 +27,12 @@ from maniskill_tactile.grasp.planner import AnalyticPlanner, GraspPerturbation
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--objects", default="005_tomato_soup_can,008_pudding_box,036_wood_block")
+    p.add_argument(
+        "--objects",
+        default="005_tomato_soup_can,008_pudding_box,036_wood_block",
+        help="comma-separated catalog ids, or 'all' for the 24 catalog objects (20 known + 4 unknown)",
+    )
+    p.add_argument("--per-object", action="store_true", help="print a kept / success table per object")
     p.add_argument("--scale", type=float, default=None, help="default: each object's catalog default_scale")
     p.add_argument("--attempts", type=int, default=20, help="per object, after one warm-up attempt")
     p.add_argument("--tactile-backend", default="raycast", choices=["raycast", "camera"])
@@ -44,8 +49,13 @@ def main() -> None:
     reasons: collections.Counter = collections.Counter()
     kept = successes = total = 0
     wall = 0.0
-    for oid in args.objects.split(","):
+    from maniskill_tactile.objects.catalog import object_ids
+
+    ids = object_ids() if args.objects == "all" else args.objects.split(",")
+    table = []
+    for oid in ids:
         scale = args.scale or get_spec(oid).default_scale
+        obj_reasons: collections.Counter = collections.Counter()
         env = gym.make(
             "TactileGraspStability-v1",
             obs_mode="none",
@@ -63,12 +73,23 @@ def main() -> None:
             for k, v in r.timings.items():
                 phase[k] += v
             reasons[r.reject_reason[0] or "kept"] += 1
+            obj_reasons[r.reject_reason[0] or "kept"] += 1
             if not r.reject_reason[0]:
                 kept += 1
                 successes += int(r.label[0])
+                obj_reasons["success"] += int(r.label[0])
         env.close()
+        table.append((oid, scale, obj_reasons))
+    if args.per_object:
+        print("| object | scale | kept | success of kept | rejections |")
+        print("|---|---|---|---|---|")
+        for oid, scale, c in table:
+            k = c["kept"]
+            rej = {r: n for r, n in c.items() if r not in ("kept", "success")}
+            share = f"{c['success'] / k:.2f}" if k else "–"
+            print(f"| {oid} | {scale} | {k}/{args.attempts} | {share} | {rej} |")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"objects={args.objects} tactile_backend={args.tactile_backend} perturbation={pert is not None}")
+    print(f"objects={','.join(ids)} tactile_backend={args.tactile_backend} perturbation={pert is not None}")
     print(f"cpu_count={os.cpu_count()} load_avg_1min={load:.2f} torch_threads={torch.get_num_threads()}")
     print(
         f"attempts={total} kept={kept} success_among_kept={successes / max(kept, 1):.2f} outcomes={dict(reasons)}"

@@ -75,6 +75,23 @@ def test_a_sunk_sphere_keeps_its_print_shape():
     assert sunk.max().item() == pytest.approx(depth, rel=1e-3)
 
 
+def test_a_touching_pad_closes_a_small_gap_but_not_a_large_one():
+    # the seen mesh may lie a little inside the collision geometry: a pad that feels a force is in contact
+    radius, force = 0.02, 4.0
+    touching = model.deformation_from_distance(sphere_distance(radius), torch.tensor([force]), CFG)
+    gapped = model.deformation_from_distance(
+        sphere_distance(radius, gap=0.5 * CFG.contact_gap), torch.tensor([force]), CFG
+    )
+    assert torch.allclose(gapped, touching, atol=1e-6)
+    # farther than the contact gap: not what presses the pad, the print only reaches what the indentation reaches
+    gap, strong = CFG.contact_gap + 0.0002, 6.0
+    assert CFG.indentation(strong) > gap  # so the expected print below is not trivially empty
+    far_off = model.deformation_from_distance(sphere_distance(radius, gap=gap), torch.tensor([strong]), CFG)
+    assert far_off.max().item() == pytest.approx(CFG.indentation(strong) - gap, abs=1e-6)
+    # no force, no print, however close
+    assert model.deformation_from_distance(sphere_distance(radius, gap=1e-4), torch.tensor([0.0]), CFG).max() == 0
+
+
 def test_deformation_grows_monotonically_with_force_and_saturates():
     distance = sphere_distance(0.015).repeat(7, 1, 1)
     forces = torch.tensor([0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 50.0])

@@ -38,6 +38,11 @@ class TactileSensorConfig:
     gives 0.5 mm, so a 2 N flat contact shows its whole patch well above the paper's 0.1 mm threshold"""
     max_indentation: float = 0.002
     """indentation saturates here (m), like TACTO's 100 N / 5 mm cap"""
+    contact_gap: float = 0.001
+    """a pad that reads >= min_force touches the object, so a nearest surface point up to this far (m) in front of
+    the gel is moved onto it: the surface mesh the sensor sees lies up to ~1 mm inside the convex collision parts
+    PhysX actually presses on curved objects (measured on the mustard and bleach bottles), which otherwise left a
+    2-4 N contact with a shallow, tiny print. The counterpart of counting penetration as indentation"""
     min_force: float = 0.05
     """forces below this (N) count as no contact, so solver jitter does not draw a print"""
     light_angles: tuple[float, float, float] = (30.0, 150.0, 270.0)
@@ -73,13 +78,18 @@ class TactileSensorConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"TactileSensorConfig.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("camera_offset", "min_force", "noise_sigma", "shading_blur_px", "ambient", "light_radius"):
+        for name in ("camera_offset", "contact_gap", "min_force", "noise_sigma", "shading_blur_px", "ambient", "light_radius"):
             if getattr(self, name) < 0:
                 raise ValueError(f"TactileSensorConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.max_indentation > self.depth_range:
             raise ValueError(
                 f"TactileSensorConfig.depth_range ({self.depth_range}) must be >= max_indentation "
                 f"({self.max_indentation}), or deep prints would be cut off"
+            )
+        if self.max_indentation + self.contact_gap > self.depth_range:
+            raise ValueError(
+                f"TactileSensorConfig.depth_range ({self.depth_range}) must be >= max_indentation + contact_gap "
+                f"({self.max_indentation} + {self.contact_gap}), or a gapped contact could not be seen"
             )
         if self.camera_offset >= self.gel_thickness:
             raise ValueError("TactileSensorConfig.camera_offset must be smaller than gel_thickness")

@@ -28,7 +28,9 @@ def deformation_from_distance(
     the gel takes the shape of whatever then lies behind its surface. The rigid solver lets objects sink a little
     into the gel; that penetration is counted as part of the indentation (each map is re-zeroed at its deepest
     point when that lies behind the surface), so the print is never deeper than the calibration and keeps the
-    object's shape instead of a flat plateau.
+    object's shape instead of a flat plateau. Likewise a pad that feels a force touches the object, so a nearest
+    point up to ``cfg.contact_gap`` in front of the gel (the seen mesh lying inside the collision geometry) is
+    moved onto the gel surface; anything farther is not what presses the pad and is left where it is.
 
     Args:
         distance: ``[N, H, W]`` metres from the undeformed gel surface (``inf`` = nothing there).
@@ -41,8 +43,10 @@ def deformation_from_distance(
         raise ValueError(f"force has {force.shape[0]} entries for {distance.shape[0]} distance maps")
     depth = cfg.indentation(force)[:, None, None]
     distance = torch.nan_to_num(distance, nan=math.inf)
-    sunk = distance.flatten(1).amin(dim=1).clamp(max=0.0)  # [N] <= 0: how deep the solver let it penetrate
-    distance = distance - sunk[:, None, None]
+    nearest = distance.flatten(1).amin(dim=1)  # [N]: < 0 where the solver let it penetrate, inf = nothing seen
+    # re-zero at the nearest point when it is sunk in (< 0) or within the contact gap; else leave it
+    shift = torch.where(nearest <= cfg.contact_gap, nearest, torch.zeros_like(nearest))
+    distance = distance - shift[:, None, None]
     return (depth - distance).clamp(min=0.0)
 
 

@@ -243,7 +243,11 @@ class TactileSensor:
         """
         forces = torch.as_tensor(forces, dtype=torch.float32, device=self.device).reshape(-1, 2)
         # nothing farther than the deepest calibrated indentation of the batch can touch the gel
-        reach = {side: float(self.cfg.indentation(forces[:, i]).max()) if len(forces) else 0.0 for i, side in enumerate(SIDES)}
+        # (plus the contact gap a touching pad closes, see TactileSensorConfig.contact_gap)
+        reach = {
+            side: float(self.cfg.indentation(forces[:, i]).max()) + self.cfg.contact_gap if len(forces) else 0.0
+            for i, side in enumerate(SIDES)
+        }
         distances = self.distance_maps(object_actor, reach)
         obs = {}
         for i, side in enumerate(SIDES):
