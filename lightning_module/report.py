@@ -240,12 +240,15 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
            "\n## Accuracy vs. training-set size\n\n![accuracy vs N](accuracy_vs_n.png)\n"]
     selection = [p for f in folders for p in sorted(f.rglob("grasp_selection.json"))]
     if selection:
-        md.append("\n## Grasp selection by the predictor\n\n| objects | episodes | planner's first choice | predictor's choice | gain (pp) |\n|---|---|---|---|---|\n")
+        md.append("\n## Grasp selection by the predictor\n\nLift success of the planner's first choice vs. the "
+                  "predictor's most confident of K candidates, from the same saved states.\n\n"
+                  "| run | objects | K | episodes | planner's first choice | predictor's choice | gain (pp) |\n"
+                  "|---|---|---|---|---|---|---|\n")
         for p in selection:
             s = json.loads(p.read_text())
             for split, v in s["splits"].items():
-                md.append(f"| {split} | {v['episodes']} | {_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
-                          f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} |\n")
+                md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {v['episodes']} | {_pct(v['planner_success'])} | "
+                          f"{_pct(v['predictor_success'])} | {100 * (v['predictor_success'] - v['planner_success']):+.1f} |\n")
     if dataset is not None:
         from maniskill_tactile.collect.viewer import render_grid  # noqa: PLC0415 - optional dependency on the dataset
 

@@ -50,7 +50,7 @@ $PY -m lightning_module.train -m experiment=cpu_small data.root="$OUT/data" \
   "modality=$SETS" data.fold=0,1,2 trainer.max_epochs=$EPOCHS \
   hydra.sweep.dir="$OUT/train"
 
-echo "[demo] 3/4 grasp selection by the best predictor -> $OUT/selection"
+echo "[demo] 3/4 grasp selection by the best predictor -> $OUT/train/selection_*"
 best=$($PY - "$OUT/train" <<'PYEOF'
 import json, sys
 from pathlib import Path
@@ -60,8 +60,12 @@ print(best["_dir"] / "checkpoints" / "model.ckpt")
 PYEOF
 )
 echo "[demo]   predictor: $best"
+# two baselines: the analytic planner's own first choice, and a noisy planner (its first choice perturbed like the
+# dataset's attempts) -- the predictor ranks the same K candidates in both
 $PY -m lightning_module.select_grasps checkpoint="$best" dataset="$OUT/data" episodes=$EPISODES k=$K \
-  out="$OUT/train/selection" env.side_camera_size=112
+  out="$OUT/train/selection_analytic_planner" env.side_camera_size=112
+$PY -m lightning_module.select_grasps checkpoint="$best" dataset="$OUT/data" episodes=$EPISODES k=$K \
+  out="$OUT/train/selection_noisy_planner" env.side_camera_size=112 'first_choice_noise={}'
 
 echo "[demo] 4/4 report -> $OUT/report"
 $PY -m lightning_module.report "$OUT/train" --dataset "$OUT/data" --out "$OUT/report"

@@ -70,3 +70,12 @@ def test_bad_metrics_named(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="no metrics.json"):
         report.load_runs([tmp_path / "empty"])
+
+
+def test_grasp_selection_table(ablation, tmp_path):
+    sel = ablation / "selection_noisy_planner"
+    sel.mkdir()
+    (sel / "grasp_selection.json").write_text(json.dumps({"k": 8, "splits": {
+        "known": {"episodes": 30, "planner_success": 0.5, "predictor_success": 0.8}}}))
+    text = report.write_report([ablation], tmp_path / "r").read_text()
+    assert "| selection_noisy_planner | known | 8 | 30 | 50.0 | 80.0 | +30.0 |" in text
