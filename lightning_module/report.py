@@ -96,15 +96,23 @@ def _pct(mean: float, std: float | None = None) -> str:
     return f"{100 * mean:.1f}" if std is None else f"{100 * mean:.1f} ± {100 * std:.1f}"
 
 
-def table1(runs: list[dict]) -> pd.DataFrame:
-    """Accuracy per modality set at the largest N each set was run with (mean ± std over folds)."""
-    rows = []
+def _at_largest_n(runs: list[dict]) -> dict[str, list[dict]]:
+    """{modality: the runs at the largest N that modality set was run with}."""
     by_mod = defaultdict(list)
     for r in runs:
         by_mod[r["modality"]].append(r)
+    out = {}
     for mod, rs in by_mod.items():
         n_max = max(r["n_samples"] for r in rs)
-        at = [r for r in rs if r["n_samples"] == n_max]
+        out[mod] = [r for r in rs if r["n_samples"] == n_max]
+    return out
+
+
+def table1(runs: list[dict]) -> pd.DataFrame:
+    """Accuracy per modality set at the largest N each set was run with (mean ± std over folds)."""
+    rows = []
+    for mod, at in _at_largest_n(runs).items():
+        n_max = at[0]["n_samples"]
         acc = _mean_std([r["test"]["acc"] for r in at])
         bacc = _mean_std([r["test"].get("balanced_acc") for r in at])
         auroc = _mean_std([r["test"].get("auroc") for r in at])
@@ -117,15 +125,13 @@ def table1(runs: list[dict]) -> pd.DataFrame:
 
 def table2(runs: list[dict], t1: pd.DataFrame, top: int = 3) -> pd.DataFrame:
     """Per-object accuracy (mean over folds at the largest N) for the ``top`` best modality sets of Table I."""
-    best = list(t1["modality"][:top])
+    at_n = _at_largest_n(runs)
     cols = {}
-    for mod in best:
-        n_max = int(t1.loc[t1["modality"] == mod, "n_samples"].iloc[0])
+    for mod in t1["modality"][:top]:
         per_obj = defaultdict(list)
-        for r in runs:
-            if r["modality"] == mod and r["n_samples"] == n_max:
-                for obj, v in (r.get("per_object") or {}).items():
-                    per_obj[obj].append(v["acc"])
+        for r in at_n[mod]:
+            for obj, v in (r.get("per_object") or {}).items():
+                per_obj[obj].append(v["acc"])
         cols[PAPER_LABELS.get(mod, mod)] = {o: _mean_std(v)[0] for o, v in per_obj.items()}
     df = pd.DataFrame(cols)
     df.index.name = "object_id"
@@ -135,13 +141,8 @@ def table2(runs: list[dict], t1: pd.DataFrame, top: int = 3) -> pd.DataFrame:
 def table3(runs: list[dict]) -> pd.DataFrame:
     """Unknown-object accuracy per modality set at its largest N (mean ± std over folds)."""
     rows = []
-    by_mod = defaultdict(list)
-    for r in runs:
-        if r.get("unknown"):
-            by_mod[r["modality"]].append(r)
-    for mod, rs in by_mod.items():
-        n_max = max(r["n_samples"] for r in rs)
-        at = [r for r in rs if r["n_samples"] == n_max]
+    for mod, at in _at_largest_n([r for r in runs if r.get("unknown")]).items():
+        n_max = at[0]["n_samples"]
         acc = _mean_std([r["unknown"]["acc"] for r in at])
         rows.append(dict(modality=mod, label=PAPER_LABELS.get(mod, mod), n_samples=n_max, acc_mean=acc[0],
                          acc_std=acc[1], n=sum(r["unknown"].get("n", 0) for r in at),
@@ -154,16 +155,11 @@ def table3(runs: list[dict]) -> pd.DataFrame:
 def confusion(runs: list[dict]) -> pd.DataFrame:
     """Summed confusion counts per modality set at its largest N."""
     rows = []
-    by_mod = defaultdict(list)
-    for r in runs:
-        by_mod[r["modality"]].append(r)
-    for mod, rs in by_mod.items():
-        n_max = max(r["n_samples"] for r in rs)
+    for mod, at in _at_largest_n(runs).items():
         tot = defaultdict(int)
-        for r in rs:
-            if r["n_samples"] == n_max:
-                for k in ("tp", "fp", "tn", "fn"):
-                    tot[k] += int((r.get("confusion") or {}).get(k, 0))
+        for r in at:
+            for k in ("tp", "fp", "tn", "fn"):
+                tot[k] += int((r.get("confusion") or {}).get(k, 0))
         rows.append(dict(modality=mod, label=PAPER_LABELS.get(mod, mod), **tot))
     return pd.DataFrame(rows).sort_values("modality", ignore_index=True)
 
