@@ -5,5 +5,7 @@ ManiSkill's own registries.
 """
 
 __version__ = "0.1.0"
-from maniskill_tactile import agents  # noqa: F401
-from maniskill_tactile import envs  # noqa: F401
+from maniskill_tactile import (
+    agents,  # noqa: F401
+    envs,  # noqa: F401
+)

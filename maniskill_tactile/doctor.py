@@ -39,7 +39,8 @@ def _version(mod: str) -> str:
         return f"not importable ({type(e).__name__}: {e})"
     version = getattr(m, "__version__", None)
     if version is None:  # e.g. coacd has no __version__: ask the installed distribution
-        from importlib.metadata import PackageNotFoundError, version as dist_version
+        from importlib.metadata import PackageNotFoundError
+        from importlib.metadata import version as dist_version
 
         try:
             version = dist_version(mod)
