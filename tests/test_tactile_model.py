@@ -132,6 +132,23 @@ def test_contact_changes_the_image_only_where_the_gel_is_pressed():
     assert not (changed & ~pressed.bool()).any()
 
 
+def test_rgb_shading_window_equals_full_frame_shading():
+    # render_rgb shades only a window around the print; the full-frame formula must give the same image
+    dist = torch.cat([sphere_distance(0.01, center=(0.004, -0.006)), sphere_distance(0.03, center=(-0.009, 0.012)),
+                      far()])  # two prints (one at the border) and an untouched pad
+    deformation = model.deformation_from_distance(dist, torch.tensor([3.0, 5.0, 2.0]), CFG)
+    rgb = model.render_rgb(deformation, CFG).float()
+    height = -model.gaussian_blur(deformation, CFG.shading_blur_px)
+    dirs = torch.tensor(CFG.light_directions)
+    colors = torch.tensor(CFG.light_colors)
+    flat = dirs[:, 2].clamp(min=0.0) @ colors
+    diff = model.shade(model.normals_from_height(height, CFG.pixel_size), CFG) - flat
+    full = (model.background(CFG) + 255.0 * CFG.shading_gain * diff).round().clamp(0, 255)
+    assert (rgb - full).abs().max() <= 1.0  # float rounding at .5 at most
+    assert (rgb != full).float().mean() < 1e-3
+    assert (rgb[0] != model.background(CFG).round()).any()  # the print really is drawn
+
+
 def test_normals_of_a_tilted_plane_and_flat_shading():
     x, y = model.pixel_centers(CFG)
     yy, xx = torch.meshgrid(y, x, indexing="ij")

@@ -63,20 +63,46 @@ def pixel_centers(cfg: TactileSensorConfig, device=None, dtype=torch.float32) ->
     return x, y
 
 
+def _blur_radius(sigma_px: float) -> int:
+    return max(1, int(math.ceil(3 * sigma_px))) if sigma_px > 0 else 0
+
+
+def _print_window(maps: torch.Tensor, margin: int) -> tuple[int, int, int, int]:
+    """Rows ``r0:r1`` and columns ``c0:c1`` holding every nonzero pixel of ``[N, H, W]`` maps plus ``margin``."""
+    _, h, w = maps.shape
+    nz = maps != 0
+    rows = nz.any(dim=2).any(dim=0).nonzero()
+    cols = nz.any(dim=1).any(dim=0).nonzero()
+    if len(rows) == 0:
+        return 0, 0, 0, 0
+    r0, r1 = max(0, int(rows[0]) - margin), min(h, int(rows[-1]) + 1 + margin)
+    c0, c1 = max(0, int(cols[0]) - margin), min(w, int(cols[-1]) + 1 + margin)
+    return r0, r1, c0, c1
+
+
 def gaussian_blur(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
-    """Separable gaussian blur of ``[N, H, W]`` maps (replicate border); identity for sigma 0."""
+    """Separable gaussian blur of ``[N, H, W]`` maps (replicate border); identity for sigma 0.
+
+    Written as a weighted sum of shifted slices rather than ``conv2d``: on small maps it is faster on a CPU, and
+    every output pixel is the same sequence of float operations whatever the map's size, so blurring a window
+    around a print gives bit-for-bit the pixels of blurring the whole image.
+    """
     if sigma_px <= 0:
         return maps
-    radius = max(1, int(math.ceil(3 * sigma_px)))
-    t = torch.arange(-radius, radius + 1, device=maps.device, dtype=maps.dtype)
+    radius = _blur_radius(sigma_px)
+    t = torch.arange(-radius, radius + 1, dtype=torch.float64)
     k = torch.exp(-0.5 * (t / sigma_px) ** 2)
-    k = k / k.sum()
-    x = maps[:, None]
-    x = torch.nn.functional.pad(x, (radius, radius, 0, 0), mode="replicate")
-    x = torch.nn.functional.conv2d(x, k.view(1, 1, 1, -1))
-    x = torch.nn.functional.pad(x, (0, 0, radius, radius), mode="replicate")
-    x = torch.nn.functional.conv2d(x, k.view(1, 1, -1, 1))
-    return x[:, 0]
+    weights = (k / k.sum()).tolist()
+    n, h, w = maps.shape
+    x = torch.nn.functional.pad(maps[:, None], (radius, radius, 0, 0), mode="replicate")[:, 0]
+    out = x[:, :, 0:w] * weights[0]
+    for i in range(1, 2 * radius + 1):
+        out.add_(x[:, :, i : i + w], alpha=weights[i])
+    x = torch.nn.functional.pad(out[:, None], (0, 0, radius, radius), mode="replicate")[:, 0]
+    out = x[:, 0:h] * weights[0]
+    for i in range(1, 2 * radius + 1):
+        out.add_(x[:, i : i + h], alpha=weights[i])
+    return out
 
 
 def normals_from_height(height: torch.Tensor, pixel_size: float) -> torch.Tensor:
@@ -142,11 +168,18 @@ def render_rgb(
     if touched.any():
         # shade only the pressed sensors: untouched ones are exactly the background (the common case when open)
         idx = touched.nonzero().squeeze(1)
-        height = -gaussian_blur(deformation[idx].to(dtype), cfg.shading_blur_px)
+        pressed = deformation[idx].to(dtype)
+        # ... and only the window around the print: beyond the blur's reach plus the 1-px normal stencil the gel
+        # is flat and its shading difference is zero (a typical print covers a few % of the 160 x 120 image)
+        r0, r1, c0, c1 = _print_window(pressed, _blur_radius(cfg.shading_blur_px) + 2)
+        height = -gaussian_blur(pressed[:, r0:r1, c0:c1], cfg.shading_blur_px)
         dirs, colors = _lights(cfg, deformation.device, dtype)
         flat = dirs[:, 2].clamp(min=0.0) @ colors  # shading of the flat gel, [3]
-        diff = shade(normals_from_height(height, cfg.pixel_size), cfg) - flat
-        img[idx] += 255.0 * cfg.shading_gain * diff
+        normals = normals_from_height(height, cfg.pixel_size)
+        diff = shade(normals, cfg) - flat
+        # flat gel adds exactly nothing (not a rounding residue), so the window size cannot change the image
+        diff = torch.where((normals[..., 2] == 1.0)[..., None], torch.zeros_like(diff), diff)
+        img[idx, r0:r1, c0:c1] += 255.0 * cfg.shading_gain * diff
     if generator is not None and cfg.noise_sigma > 0:
         noise = torch.randn(img.shape, generator=generator, device=generator.device, dtype=dtype)
         img += cfg.noise_sigma * noise.to(img.device)
