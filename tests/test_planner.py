@@ -135,3 +135,55 @@ def test_prepare_depth_fills_holes_and_centres():
     assert x.shape == (1, 1, 300, 300) and origin == (10, 5)
     assert torch.allclose(x, torch.zeros_like(x), atol=1e-6)
     assert np.isfinite(x.numpy()).all()
+
+
+def _layered_depth(layers, size=300):
+    """Depth of flat-topped layers ``[(height, inside(xy) -> bool mask), ...]`` on the table: each pixel ray meets
+    the highest layer whose footprint it crosses at that layer's height (exact for flat tops)."""
+    k, c2w = _camera(size)
+    depth = torch.full((size, size), CAM_H)
+    for height, inside in sorted(layers, key=lambda layer: layer[0]):
+        pts = deproject(torch.full((1, size, size), CAM_H - height), k, c2w)[0]
+        depth = torch.where(inside(pts[..., :2]), torch.full_like(depth, CAM_H - height), depth)
+    return depth[None], k, c2w
+
+
+def test_analytic_planner_grips_a_bottle_by_its_body_not_its_neck():
+    # a 60 x 40 mm body 0.10 m tall with a 15 mm neck up to 0.14 m: the pads must go below the body's top
+    body = (0.10, lambda xy: (xy[..., 0].abs() <= 0.03) & (xy[..., 1].abs() <= 0.02))
+    neck = (0.14, lambda xy: (xy[..., 0].abs() <= 0.0075) & (xy[..., 1].abs() <= 0.0075))
+    depth, k, c2w = _layered_depth([body, neck])
+    g = AnalyticPlanner(stride=1).plan(depth, k, c2w)
+    assert float(g.height) == pytest.approx(0.14, abs=1e-4)  # the recorded top is still the very top
+    assert float(g.center[0, 2]) == pytest.approx(0.10 - AnalyticPlanner.grasp_depth, abs=1e-3)
+    assert float(g.width) == pytest.approx(0.04 + AnalyticPlanner.width_margin, abs=0.004)
+    # level_quantile=1 is the plain "below the top" rule
+    top = AnalyticPlanner(stride=1, level_quantile=1.0).plan(depth, k, c2w)
+    assert float(top.center[0, 2]) == pytest.approx(0.14 - AnalyticPlanner.grasp_depth, abs=1e-3)
+
+
+def test_analytic_planner_grasps_a_wide_jug_across_its_wall():
+    # a 120 mm jug (too wide to close around) with a 6 mm wall, 0.10 m tall, on a 6 mm base
+    centre = torch.tensor([0.02, -0.03])
+
+    def radius(xy):
+        return torch.linalg.norm(xy - centre, dim=-1)
+
+    depth, k, c2w = _layered_depth([(0.006, lambda xy: radius(xy) <= 0.06),
+                                    (0.10, lambda xy: (radius(xy) <= 0.06) & (radius(xy) >= 0.054))])
+    g = AnalyticPlanner(stride=1).plan(depth, k, c2w)
+    # on the wall, closing across it (radially), opened to the wall's thickness plus the margin
+    r = float(torch.linalg.norm(g.center[0, :2] - centre))
+    assert r == pytest.approx(0.057, abs=0.003)
+    radial = torch.atan2(*(g.center[0, :2] - centre).flip(0))
+    err = torch.remainder(g.yaw[0] - radial + math.pi / 2, math.pi) - math.pi / 2
+    assert abs(float(err)) < math.radians(5)
+    assert float(g.width) == pytest.approx(0.006 + AnalyticPlanner.width_margin, abs=0.004)
+    assert float(g.center[0, 2]) == pytest.approx(0.10 - AnalyticPlanner.grasp_depth, abs=1e-3)
+
+
+def test_a_wide_flat_box_is_not_mistaken_for_a_rim():
+    depth, k, c2w = _box_depth((0.0, 0.0), 0.3, length=0.12, width=0.10, height=0.05)
+    g = AnalyticPlanner(stride=1).plan(depth, k, c2w)
+    assert torch.allclose(g.center[0, :2], torch.zeros(2), atol=0.003)  # centred, not at an edge
+    assert float(g.quality) == 0.0  # and honestly reported as not fitting

@@ -67,6 +67,10 @@ class AnalyticPlanner(GraspPlanner):
     The narrow direction is the minor principal axis of the segmented points' xy footprint; the width is the
     footprint's extent along it. Quality = the share of the opening left free (0 if it does not fit), times the
     footprint's elongation confidence (1 for a clear narrow axis, lower for round footprints where any yaw is as good).
+
+    Two refinements for shapes the plain rule misses: the pads go ``grasp_depth`` below the *bulk* of the seen top
+    (a height quantile), so a bottle is held by its body, not by its small neck; and an object too wide for the
+    opening whose top is a thin wall or rim (a jug, a plate) is grasped across that wall at the footprint's edge.
     """
 
     max_opening: float = 0.08  # gripper opening between the pads, m
@@ -76,6 +80,9 @@ class AnalyticPlanner(GraspPlanner):
     min_tcp_z: float = 0.02  # ...but never lower than this (fingertips clear the table), m
     width_margin: float = 0.01  # opening planned beyond the measured width, m
     stride: int = 2  # use every stride-th pixel: 2 mm-ish sampling is plenty for a footprint, and 4x cheaper
+    level_quantile: float = 0.5  # the grasp level is this quantile of the object pixels' heights (1 = the very top)
+    rim_band: float = 0.006  # a too-wide object's wall/rim = its pixels within this of its top, m
+    rim_strip: float = 0.01  # half-width of the strip along the closing line in which the wall is measured, m
 
     def plan(self, depth, intrinsic, cam2world) -> Grasp:
         if self.stride > 1:
@@ -105,7 +112,27 @@ class AnalyticPlanner(GraspPlanner):
         width = (hi - lo).clamp(min=0.0)
         z = torch.nan_to_num(pts[..., 2], nan=-1.0)
         top = torch.where(mask, z, torch.full_like(z, -1.0)).amax(1).clamp(min=self.table_z)
-        tcp_z = torch.maximum(top - self.grasp_depth, torch.full_like(top, self.table_z + self.min_tcp_z))
+        # the level the pads grip: a thin neck or cap sticking up from a bottle's body covers little of the
+        # footprint, so a height quantile of the object pixels finds the body's top (a box: its top, unchanged)
+        level = torch.nanquantile(torch.where(mask, z, torch.full_like(z, float("nan"))), self.level_quantile, dim=1)
+        level = torch.nan_to_num(level, nan=0.0).clamp(min=self.table_z)
+        # too wide to close around: grasp across the wall / rim at the footprint's +minor edge instead (jugs,
+        # plates); the wall is what lies within rim_band of the top, in a strip along the closing line, on the
+        # outer half of the footprint
+        too_wide = width > self.max_opening
+        major = evecs[..., 1]
+        along = ((xy - mean[:, None]) * major[:, None]).sum(-1)
+        wall = mask & (z > (top - self.rim_band)[:, None]) & (along.abs() < self.rim_strip)
+        wall &= proj > ((lo + hi) / 2)[:, None]
+        w_lo = torch.where(wall, proj, torch.full_like(proj, float("inf"))).amin(1)
+        w_hi = torch.where(wall, proj, torch.full_like(proj, -float("inf"))).amax(1)
+        # a wall, not a flat top: much thinner than the footprint, and open enough to close on
+        thin = (w_hi - w_lo) < 0.25 * width
+        rim = too_wide & wall.any(1) & thin & (w_hi - w_lo + self.width_margin < self.max_opening)
+        centre_xy = torch.where(rim[:, None], mean + minor * ((w_lo + w_hi) / 2)[:, None], centre_xy)
+        width = torch.where(rim, (w_hi - w_lo).clamp(min=0.0), width)
+        level = torch.where(rim, top, level)
+        tcp_z = torch.maximum(level - self.grasp_depth, torch.full_like(top, self.table_z + self.min_tcp_z))
         found = mask.any(1)
         fit = ((self.max_opening - width) / self.max_opening).clamp(0.0, 1.0)
         elongation = 1.0 - (evals[:, 0] / evals[:, 1].clamp(min=1e-12)).clamp(0.0, 1.0)
