@@ -99,6 +99,9 @@ class TactileGraspStabilityEnv(BaseEnv):
         self.success_ratio = float(success_ratio)
         self.min_lift = float(min_lift)
         self._freqs = (int(sim_freq), int(control_freq))
+        if "render_backend" not in kwargs and not torch.cuda.is_available():
+            # ManiSkill defaults to "gpu" and warns on every env build before falling back to the CPU (lavapipe)
+            kwargs["render_backend"] = "cpu"
         super().__init__(
             *args,
             robot_uids=robot_uids,
