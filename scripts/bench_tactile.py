@@ -111,6 +111,8 @@ def attempt_share(attempts: int) -> tuple[float, float, int]:
         spent[0] += time.perf_counter() - t
         return result
 
+    # one untimed warm-up attempt: the first render of a new env compiles lavapipe's shaders (seconds)
+    run_grasp_episode(env, [attempts], AnalyticPlanner())
     sensor.capture = timed_capture
     total = 0.0
     for seed in range(attempts):
@@ -124,7 +126,7 @@ def attempt_share(attempts: int) -> tuple[float, float, int]:
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--frames", type=int, default=30)
-    parser.add_argument("--attempts", type=int, default=2, help="grasp attempts for the share of tactile time (0 = skip)")
+    parser.add_argument("--attempts", type=int, default=5, help="grasp attempts (after one warm-up) for the share of tactile time (0 = skip)")
     parser.add_argument("--no-tacto", action="store_true")
     parser.add_argument("--tacto-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
