@@ -88,15 +88,7 @@ def _selection_stats(root: Path, obj: str, s: Settings) -> list[ScaleStats]:
         for p in sorted((selection_dir(root) / "attempts").glob(f"{obj}-{scale_tag(scale)}-c*.csv")):
             if _SEL_CHUNK.match(p.name) and _SEL_CHUNK.match(p.name)["obj"] == obj:
                 rows += [r for r in read_csv(p) if int(r["attempt"]) < s.selection_attempts]
-        stats.append(
-            ScaleStats(
-                obj,
-                float(scale),
-                len(rows),
-                sum(int(r["label"]) for r in rows),
-                sum(r["reason"] == "" for r in rows),
-            )
-        )
+        stats.append(ScaleStats.from_rows(obj, scale, rows))
     return stats
 
 

@@ -154,15 +154,7 @@ class ObjectWorker:
                     stats.append(ScaleStats(obj, float(scale), 0, 0, 0))
                     continue
                 rows = self._selection_rows(obj, scale, 0, s.selection_attempts)
-                stats.append(
-                    ScaleStats(
-                        obj,
-                        float(scale),
-                        len(rows),
-                        sum(int(r["label"]) for r in rows),
-                        sum(r["reason"] == "" for r in rows),
-                    )
-                )
+                stats.append(ScaleStats.from_rows(obj, scale, rows))
             best = best_scale(stats, s.min_success)
             valid = n = 0
             if best is not None:

@@ -25,6 +25,12 @@ class ScaleStats:
     successes: int
     valid: int
 
+    @classmethod
+    def from_rows(cls, object_id: str, scale: float, rows: list[dict]) -> ScaleStats:
+        """Counts over attempt-metadata rows (``label`` 0/1, ``reason`` "" = valid)."""
+        return cls(object_id, float(scale), len(rows), sum(int(r["label"]) for r in rows),
+                   sum(r["reason"] == "" for r in rows))
+
     @property
     def success_share(self) -> float:
         return self.successes / self.attempts if self.attempts else 0.0
