@@ -3,7 +3,7 @@
 #   set-up -> collect a small dataset -> train the paper's 9 modality sets with 3-fold CV (64 px) -> report
 #   -> grasp selection by the best predictor vs. the planner's first choice.
 # Usage: scripts/demo.sh [--smoke] [--out DIR]
-#   default  ~30 min on 2 CPU cores (24 objects, 9 modality sets x 3 folds)
+#   default  ~50 min measured on 2 shared CPU cores (24 objects, 9 modality sets x 3 folds)
 #   --smoke  a few minutes (3 objects, 2 modality sets x 3 folds, 1 epoch): what CI runs
 # Re-running resumes the collection (nothing is re-simulated) and re-trains.
 set -euo pipefail
