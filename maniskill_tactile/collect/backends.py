@@ -13,9 +13,10 @@ import functools
 import importlib
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
+
+from maniskill_tactile.grasp.episode import EpisodeResult
 
 log = logging.getLogger(__name__)
 
@@ -32,17 +33,7 @@ def import_name(name: str):
         raise ImportError(f"cannot import {name!r} ({e}); expected 'package.module:attribute'") from e
 
 
-@dataclass
-class Batch:
-    """Concatenation of episode results in attempt order (same fields as ``EpisodeResult``)."""
-
-    sample: dict[str, np.ndarray]
-    label: np.ndarray
-    reject_reason: list[str]
-    timings: dict[str, float] = field(default_factory=dict)
-
-
-def concat_results(results: Sequence, take: Sequence[int]) -> Batch:
+def concat_results(results: Sequence, take: Sequence[int]) -> EpisodeResult:
     """Concatenate batched results, keeping the first ``take[i]`` attempts of result i (the rest was padding)."""
     sample = {
         k: np.concatenate([np.asarray(r.sample[k])[:n] for r, n in zip(results, take, strict=True)])
@@ -52,7 +43,7 @@ def concat_results(results: Sequence, take: Sequence[int]) -> Batch:
     for r in results:
         for k, v in (r.timings or {}).items():
             timings[k] = timings.get(k, 0.0) + float(v)
-    return Batch(
+    return EpisodeResult(
         sample=sample,
         label=np.concatenate(
             [np.asarray(r.label, dtype=bool)[:n] for r, n in zip(results, take, strict=True)]
@@ -94,7 +85,7 @@ class AttemptBackend:
             self._env, self._key = self.make_env(object_id, float(scale)), key
         return self._env
 
-    def run(self, object_id: str, scale: float, seeds: Sequence[int]) -> Batch:
+    def run(self, object_id: str, scale: float, seeds: Sequence[int]) -> EpisodeResult:
         env, b = self.env(object_id, scale), self.num_envs
         results, take = [], []
         for i in range(0, len(seeds), b):

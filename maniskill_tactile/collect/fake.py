@@ -9,23 +9,14 @@ from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from maniskill_tactile import keys
+from maniskill_tactile.grasp.episode import EpisodeResult
 
 from .backends import AttemptBackend
-
-
-@dataclass
-class FakeEpisodeResult:
-    """Same fields as ``maniskill_tactile.grasp.episode.EpisodeResult``."""
-
-    sample: dict[str, np.ndarray]
-    label: np.ndarray
-    reject_reason: list[str]
-    timings: dict[str, float] = field(default_factory=dict)
 
 
 def _unit(*parts) -> float:
@@ -60,7 +51,7 @@ class FakeEnv:
         pass
 
 
-def fake_episode(env: FakeEnv, seeds: list[int], planner=None, perturbation=None) -> FakeEpisodeResult:
+def fake_episode(env: FakeEnv, seeds: list[int], planner=None, perturbation=None) -> EpisodeResult:
     """Deterministic attempts: one RNG per seed, so the same seed gives the same attempt in any batch."""
     s, (th, tw) = env.image_size, tuple(env.tactile_size)
     rows, labels, reasons = [], [], []
@@ -94,7 +85,7 @@ def fake_episode(env: FakeEnv, seeds: list[int], planner=None, perturbation=None
         labels.append(label)
         reasons.append(reason)
     sample = {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
-    return FakeEpisodeResult(
+    return EpisodeResult(
         sample, np.asarray(labels, dtype=bool), reasons, {"fake": env.delay_s * len(seeds)}
     )
 
