@@ -11,6 +11,7 @@ import torch
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
+from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.pose import Pose
@@ -37,7 +38,7 @@ class TactileGraspStabilityEnv(BaseEnv):
     **Randomizations:**
     - sub-scene i holds object_ids[i % len(object_ids)] at object_scales[i % len(object_scales)]
     - the object's xy is uniform in [-workspace, workspace]^2 around the table centre, its yaw uniform in [0, 2 pi);
-      it rests on the table (and is settled for `settle_time` seconds)
+      it rests on the table (settled in `settle_time` rounds until it is still, at most `settle_max_time`)
 
     **Success Conditions:**
     - after `mark_lift_start()`, the object rose >= `success_ratio` (80 %) of the gripper's rise, and the gripper
@@ -64,6 +65,7 @@ class TactileGraspStabilityEnv(BaseEnv):
         workspace: float = 0.1,
         object_friction: float | None = None,
         settle_time: float = 0.1,
+        settle_max_time: float = 1.0,
         success_ratio: float = 0.8,
         min_lift: float = 0.02,
         sim_freq: int = 100,
@@ -96,6 +98,7 @@ class TactileGraspStabilityEnv(BaseEnv):
         self.workspace = float(workspace)
         self.object_friction = None if object_friction is None else float(object_friction)
         self.settle_time = float(settle_time)
+        self.settle_max_time = float(settle_max_time)
         self.success_ratio = float(success_ratio)
         self.min_lift = float(min_lift)
         self._freqs = (int(sim_freq), int(control_freq))
@@ -155,6 +158,10 @@ class TactileGraspStabilityEnv(BaseEnv):
             self.object_friction,
         )
         self.obj = built.actor
+        # centre of mass in the actor frame per sub-scene: the "disturbed" rule watches its height
+        self._obj_com_local = torch.tensor(
+            np.array([body.cmass_local_pose.p for body in self.obj._bodies]), dtype=torch.float32, device=self.device
+        )
         self.sub_mesh_sources = built.mesh_sources
         self.object_rest_z = torch.tensor(built.rest_heights, dtype=torch.float32, device=self.device)
         self.object_masses = torch.tensor(built.masses, dtype=torch.float32, device=self.device)
@@ -200,17 +207,32 @@ class TactileGraspStabilityEnv(BaseEnv):
             self._init_obj_pose[env_idx] = self.obj.pose.raw_pose[env_idx].clone()
             self._lift_start[env_idx] = float("nan")
 
-    def _settle(self):
-        """Let the object come to rest on the table before anything looks at it (robot held at its targets)."""
+    def _settle(self, still_speed: float = 0.005, still_spin: float = 0.1):
+        """Let the object come to rest on the table before anything looks at it (robot held at its targets).
+
+        Physics-only rounds of `settle_time` until every sub-scene's object is still (< `still_speed` m/s and
+        < `still_spin` rad/s) or `settle_max_time` has passed, then its velocity is zeroed. A ball spawned on a
+        facet edge rolls for ~0.5 s: one fixed round left it rolling at ~6 cm/s into the approach, where the
+        "disturbed" rule rejected it.
+        """
         n = int(round(self.settle_time * self.sim_freq))
         if n <= 0:
             return
-        if self.gpu_sim_enabled:
-            self.scene._gpu_apply_all()
-        for _ in range(n):
-            self.scene.step()
-        if self.gpu_sim_enabled:
-            self.scene._gpu_fetch_all()
+        rounds = max(1, int(round(self.settle_max_time / self.settle_time)))
+        for _ in range(rounds):
+            if self.gpu_sim_enabled:
+                self.scene._gpu_apply_all()
+            for _ in range(n):
+                self.scene.step()
+            if self.gpu_sim_enabled:
+                self.scene._gpu_fetch_all()
+            moving = (self.obj.linear_velocity.norm(dim=1) > still_speed) | (
+                self.obj.angular_velocity.norm(dim=1) > still_spin
+            )
+            if not moving.any():
+                break
+        self.obj.set_linear_velocity(torch.zeros_like(self.obj.linear_velocity))
+        self.obj.set_angular_velocity(torch.zeros_like(self.obj.angular_velocity))
 
     # ---------------------------------------------------------------------------------------------------------------
     def pad_forces(self) -> torch.Tensor:
@@ -241,6 +263,11 @@ class TactileGraspStabilityEnv(BaseEnv):
         z_now = scene_parts.quat_z_axis(obj_pose[:, 3:])
         z_init = scene_parts.quat_z_axis(init[:, 3:])
         tilt = torch.arccos(torch.clamp((z_now * z_init).sum(1), -1.0, 1.0))
+        # centre-of-mass height change: a toppled or tipped object changes it, a ball or a lying cylinder rolling in
+        # place (large tilt) does not
+        com_dz = (obj_p[:, 2] + quaternion_apply(obj_pose[:, 3:], self._obj_com_local)[:, 2]) - (
+            init[:, 2] + quaternion_apply(init[:, 3:], self._obj_com_local)[:, 2]
+        )
         finite = torch.isfinite(obj_pose).all(dim=1) & torch.isfinite(self.agent.robot.get_qpos()).all(dim=1)
         return dict(
             success=success,
@@ -248,6 +275,7 @@ class TactileGraspStabilityEnv(BaseEnv):
             grip_rise=grip_rise,
             obj_shift=shift,
             obj_tilt=tilt,
+            obj_com_dz=com_dz,
             unstable=~finite | (obj_p.abs() > 5.0).any(dim=1),
         )
 

@@ -35,8 +35,8 @@ PHASES = ("reset", "plan", "approach", "close", "sense", "lift")
 class EpisodeConfig:
     """Controller parameters (defaults documented in docs/task.md)."""
 
-    pregrasp_height: float = 0.04  # the open hand starts this far above the grasp, m
-    descend_speed: float = 0.2  # m/s
+    pregrasp_height: float = 0.04  # the open hand starts this far above the grasp (fingertips ~5 mm above the top), m
+    descend_speed: float = 0.1  # m/s (at 0.2 the fingers knocked balls that barely fit the opening more often)
     preshape_margin: float = 0.015  # the hand opens to the planned width plus this (capped at fully open), m
     close_speed: float = 0.04  # m/s of gripper width (each finger half of it), constant until contact
     force_threshold: float = 2.0  # N on each pad from the object ends the close (the paper's 2 N)
@@ -54,7 +54,7 @@ class EpisodeConfig:
     deform_threshold: float = 1e-4  # m: a tactile pixel counts as deformed beyond this (0.1 mm)
     min_deformed_pixels: int = 100  # per pad
     disturb_shift: float = 0.01  # m of object xy motion before the close = disturbed
-    disturb_tilt: float = 0.2  # rad of object tilt before the close = disturbed
+    disturb_com_dz: float = 0.003  # m of centre-of-mass height change before the close = disturbed (tipped over)
 
 
 @dataclass
@@ -247,7 +247,10 @@ def execute_grasp(
         step(cmd.action(arm_q, open_w))
     grasp_q = path[-1]
     info = base.evaluate()
-    disturbed = (info["obj_shift"] > cfg.disturb_shift) | (info["obj_tilt"] > cfg.disturb_tilt)
+    # moved in the plane, or tipped (its centre of mass rose or fell): a ball or a lying screwdriver that only rolls
+    # in place keeps its centre of mass where it was, so rolling alone is not a disturbance (a 0.2 rad tilt rule
+    # rejected them while the grasp itself was fine)
+    disturbed = (info["obj_shift"] > cfg.disturb_shift) | (info["obj_com_dz"].abs() > cfg.disturb_com_dz)
     timings["approach"] = timings.get("approach", 0.0) + time.perf_counter() - t
 
     # --- close at constant speed; each sub-scene latches into a position hold when both pads reach the threshold

@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from maniskill_tactile.grasp.planner import Grasp, GraspPlanner, deproject, wrap_yaw
+from maniskill_tactile.grasp.planner import MIN_TCP_Z, Grasp, GraspPlanner, deproject, wrap_yaw
 
 log = logging.getLogger(__name__)
 
@@ -114,7 +114,7 @@ class GGCNNPlanner(GraspPlanner):
         weights_path: str | Path | None,
         device: str = "cpu",
         grasp_depth: float = 0.02,
-        min_tcp_z: float = 0.02,
+        min_tcp_z: float = MIN_TCP_Z,
         max_opening: float = 0.08,
         table_z: float = 0.0,
     ):

@@ -12,10 +12,14 @@ from __future__ import annotations
 
 import abc
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
+
+MIN_TCP_Z = 0.017
+"""Lowest TCP height, m: the pad is 30 mm tall and centred on the TCP, so its lower edge stays 2 mm above the table
+(at 0.02 a spoon or scissors lying flat touched only the gel's bottom 3 mm and mostly slipped under the pads)."""
 
 
 @dataclass
@@ -77,7 +81,7 @@ class AnalyticPlanner(GraspPlanner):
     table_z: float = 0.0
     min_height: float = 0.004  # points this far above the table are "object", m
     grasp_depth: float = 0.02  # TCP this far below the object's top...
-    min_tcp_z: float = 0.02  # ...but never lower than this (fingertips clear the table), m
+    min_tcp_z: float = MIN_TCP_Z  # ...but never lower than this (fingertips clear the table), m
     width_margin: float = 0.01  # opening planned beyond the measured width, m
     stride: int = 2  # use every stride-th pixel: 2 mm-ish sampling is plenty for a footprint, and 4x cheaper
     level_quantile: float = 0.5  # the grasp level is this quantile of the object pixels' heights (1 = the very top)
@@ -159,7 +163,7 @@ class GraspPerturbation:
     yaw_std: float = 0.25  # rad
     height_std: float = 0.005  # m, on the TCP z
     seed: int = 0
-    min_tcp_z: float = field(default=0.02)
+    min_tcp_z: float = MIN_TCP_Z
 
     def apply(self, grasp: Grasp, attempt_seeds: list[int]) -> Grasp:
         noise = np.stack(
