@@ -237,14 +237,19 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
     selection = [p for f in folders for p in sorted(f.rglob("grasp_selection.json"))]
     if selection:
         md.append("\n## Grasp selection by the predictor\n\nLift success of the planner's first choice vs. the "
-                  "predictor's most confident of K candidates, from the same saved states.\n\n"
-                  "| run | objects | K | episodes | planner's first choice | predictor's choice | gain (pp) |\n"
-                  "|---|---|---|---|---|---|---|\n")
+                  "predictor's choice among K candidates, from the same saved states; every candidate is lifted, so "
+                  "*random* (mean over the K) and *oracle* (some candidate held: the most any ranking of these "
+                  "candidates could reach) come from the same episodes.\n\n"
+                  "| run | objects | K | margin | episodes | planner's first choice | predictor's choice | gain (pp) "
+                  "| first valid | random | oracle |\n"
+                  "|---|---|---|---|---|---|---|---|---|---|---|\n")
         for p in selection:
             s = json.loads(p.read_text())
             for split, v in s["splits"].items():
-                md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {v['episodes']} | {_pct(v['planner_success'])} | "
-                          f"{_pct(v['predictor_success'])} | {100 * (v['predictor_success'] - v['planner_success']):+.1f} |\n")
+                extra = " | ".join(_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))
+                md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {v['episodes']} | "
+                          f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
+                          f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {extra} |\n")
     if dataset is not None:
         from maniskill_tactile.collect.viewer import render_grid  # noqa: PLC0415 - optional dependency on the dataset
 

@@ -32,6 +32,7 @@ class SelectConfig:
     scale: float = 0.8  # object scale when no dataset
     episodes: int = 20  # test episodes per object
     k: int = 8  # candidates per episode (the planner's first choice + k-1 perturbations)
+    margin: float = 0.0  # keep a valid first choice unless a candidate's P(success) beats it by more than this
     seed: int = 0  # episode seeds derive from it (disjoint from the collection's)
     out: str = "outputs/grasp_selection"  # folder for grasp_selection.json
     candidate_noise: dict = field(default_factory=dict)  # GraspPerturbation fields for candidates 1..k-1
@@ -116,6 +117,7 @@ def run(cfg: SelectConfig) -> dict:
         else GraspPerturbation(**cfg.first_choice_noise),
         config=EpisodeConfig(**cfg.episode),
         progress=cfg.progress,
+        margin=cfg.margin,
     )
     result.update(
         checkpoint=str(cfg.checkpoint),
@@ -131,14 +133,16 @@ def run(cfg: SelectConfig) -> dict:
 
 def summary(result: dict) -> str:
     lines = [
-        f"grasp selection, k={result['k']}: lift success of the planner's first choice vs. the predictor's pick"
+        f"grasp selection, k={result['k']}, margin={result.get('margin', 0.0)}: lift success of the planner's "
+        "first choice vs. the predictor's pick (random = mean over the K candidates, oracle = best of the K)"
     ]
     for split, v in result["splits"].items():
         gain = 100 * (v["predictor_success"] - v["planner_success"])
         lines.append(
             f"  {split:8s} episodes={v['episodes']:4d}  planner={v['planner_success']:.3f}  "
             f"predictor={v['predictor_success']:.3f}  gain={gain:+.1f} pp  "
-            f"first_valid={v['filter_success']:.3f}  chose_first={v['chose_first_share']:.2f}"
+            f"first_valid={v['filter_success']:.3f}  random={v['random_success']:.3f}  "
+            f"oracle={v['oracle_success']:.3f}  chose_first={v['chose_first_share']:.2f}"
         )
     return "\n".join(lines)
 

@@ -78,6 +78,13 @@ def test_choice_is_the_argmax_over_valid_candidates():
     assert first_valid.tolist() == [0, 0, 0, 1]
 
 
+def test_margin_keeps_the_first_choice_unless_a_candidate_clearly_beats_it():
+    prob = np.array([[0.5, 0.55, 0.1], [0.5, 0.8, 0.1], [0.5, 0.55, 0.1]])
+    valid = np.array([[True, True, True], [True, True, True], [False, True, True]])
+    assert choose(prob, valid, margin=0.1)[1].tolist() == [0, 1, 1]  # +0.05 kept first; +0.3 moved; invalid first
+    assert choose(prob, valid, margin=0.0)[1].tolist() == [1, 1, 1]
+
+
 def test_objects_and_splits_come_from_the_dataset_index(tmp_path):
     from lightning_module.select_grasps import objects_from_dataset
 
@@ -145,9 +152,11 @@ def test_selection_lifts_the_predictors_argmax(light):
     yaw = np.where(valid, r.candidates[0, :, 3], -np.inf)
     assert int(r.chosen[0]) == int(np.argmax(yaw))
     np.testing.assert_allclose(r.probability[0], 1 / (1 + np.exp(-4 * r.candidates[0, :, 3])), rtol=1e-5)
-    assert r.predictor_label.dtype == bool and r.planner_label.shape == r.filter_label.shape == (1,)
-    if int(r.chosen[0]) == int(np.argmax(valid)):  # the same candidate lifted for both arms
-        assert r.filter_label.tolist() == r.predictor_label.tolist()
+    assert r.label.shape == (1, 4) and r.label.dtype == bool
+    # every arm is one of the candidates' own lifts
+    assert r.predictor_label[0] == r.label[0, r.chosen[0]] and r.planner_label[0] == r.label[0, 0]
+    assert r.filter_label[0] == r.label[0, int(np.argmax(valid))]
+    assert r.oracle_label[0] == r.label[0].any() and r.random_success[0] == r.label[0].mean()
 
 
 @pytest.mark.sim
@@ -200,5 +209,7 @@ def test_evaluate_selection_reports_both_splits():
         assert split["episodes"] == 2
         (obj,) = split["per_object"].values()
         assert obj["planner_success"] == split["planner_success"]
-        for key in ("planner_success", "predictor_success", "filter_success"):
+        for key in ("planner_success", "predictor_success", "filter_success", "oracle_success"):
             assert split[key] in (0.0, 0.5, 1.0)
+        assert split["oracle_success"] >= max(split["planner_success"], split["predictor_success"])
+        assert len(obj["episodes_detail"]) == 2 and len(obj["episodes_detail"][0]["label"]) == 2

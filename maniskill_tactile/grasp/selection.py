@@ -2,9 +2,10 @@
 
 Per test episode (batched over the env's sub-scenes): reset with the episode seed and plan the first choice;
 save the state; draw K-1 more candidates around the first choice (seeded `GraspPerturbation`); for each candidate
-restore the state, run `execute_grasp` up to the capture and ask the predictor for P(success); then restore and
-execute + lift the most confident candidate, and restore and execute + lift the first choice. Both labels are
-recorded, so one episode compares "lift what the planner says" with "lift what the predictor picks".
+restore the state, run `execute_grasp` up to the capture, ask the predictor for P(success), then lift it. Every
+candidate's outcome is recorded, so one episode compares "lift what the planner says", "lift what the predictor
+picks", "lift the first valid one", a random pick (the mean over candidates) and the best of the K (oracle: the
+most any ranking of these candidates could reach) -- all on the same grasps from the same state.
 
 The predictor is anything with ``predict(batch: dict[dataset key, array [B, ...]]) -> [B] probabilities``
 (`lightning_module.predictor.GraspStabilityPredictor`), so this module needs no Lightning.
@@ -103,14 +104,18 @@ def candidate_grasps(first: Grasp, k: int, perturbation: GraspPerturbation, seed
     return out
 
 
-def choose(prob: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """[B,K] probabilities and validity -> ([B,K] score, [B] chosen index = argmax of the score).
+def choose(prob: np.ndarray, valid: np.ndarray, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """[B,K] probabilities and validity -> ([B,K] score, [B] chosen index).
 
     A rejected candidate scores -inf (it would not be lifted); where every candidate of a sub-scene is rejected
-    the raw probabilities rank them. Ties go to the lower index, i.e. towards the planner's first choice.
+    the raw probabilities rank them. The choice is the argmax of the score, except that a valid first choice
+    (index 0) is kept unless another candidate beats its probability by more than `margin` (0 = plain argmax).
+    Ties go to the lower index, i.e. towards the planner's first choice.
     """
     score = np.where(valid | ~valid.any(1, keepdims=True), prob, -np.inf)
-    return score, score.argmax(1)
+    best = score.argmax(1)
+    keep_first = valid[:, 0] & (score.max(1) - score[:, 0] <= margin)
+    return score, np.where(keep_first, 0, best)
 
 
 def _pick(cands: list[Grasp], idx: torch.Tensor) -> Grasp:
@@ -135,11 +140,38 @@ class SelectionResult:
     probability: np.ndarray  # [B,K] predictor's P(success) at the capture
     score: np.ndarray  # [B,K] probability, -inf where the candidate was rejected (unless all were)
     reject_reason: list[list[str]]  # [B][K], "" = valid
-    chosen: np.ndarray  # [B] int, argmax of score
-    predictor_label: np.ndarray  # [B] bool, lift of the chosen candidate
-    planner_label: np.ndarray  # [B] bool, lift of candidate 0
-    filter_label: np.ndarray  # [B] bool, lift of the first valid candidate (validity filter, no predictor)
+    chosen: np.ndarray  # [B] int, `choose` of the score
+    label: np.ndarray  # [B,K] bool, lift outcome of every candidate
     timings: dict[str, float] = field(default_factory=dict)
+
+    def _at(self, idx: np.ndarray) -> np.ndarray:
+        return self.label[np.arange(len(idx)), idx]
+
+    @property
+    def predictor_label(self) -> np.ndarray:
+        """[B] bool, lift of the chosen candidate."""
+        return self._at(self.chosen)
+
+    @property
+    def planner_label(self) -> np.ndarray:
+        """[B] bool, lift of candidate 0 (the planner's first choice)."""
+        return self.label[:, 0]
+
+    @property
+    def filter_label(self) -> np.ndarray:
+        """[B] bool, lift of the first candidate the validity rule keeps (the filter alone, no predictor)."""
+        valid = np.array([[r == "" for r in row] for row in self.reject_reason], dtype=bool)
+        return self._at(choose(np.zeros(self.label.shape), valid)[1])
+
+    @property
+    def oracle_label(self) -> np.ndarray:
+        """[B] bool, some candidate held: the best any ranking of these K candidates could do."""
+        return self.label.any(1)
+
+    @property
+    def random_success(self) -> np.ndarray:
+        """[B] float, expected success of a uniformly random pick among the K candidates."""
+        return self.label.mean(1)
 
 
 def select_grasps(
@@ -151,12 +183,15 @@ def select_grasps(
     perturbation: GraspPerturbation | None = None,
     config: EpisodeConfig | None = None,
     planner_perturbation: GraspPerturbation | None = None,
+    margin: float = 0.0,
 ) -> SelectionResult:
-    """Score K candidates per sub-scene with `predictor`, lift the most confident and the first choice.
+    """Score K candidates per sub-scene with `predictor` and lift every one; `chosen` = `choose(..., margin)`.
 
     `perturbation` draws candidates 1..K-1 around the first choice (default `GraspPerturbation()`);
     `planner_perturbation` (default none) perturbs the first choice itself, as `run_grasp_episode(env, seeds,
     planner, planner_perturbation)` does, so the first choice's lift is the same attempt as in a collected dataset.
+    Each candidate is lifted straight after its capture (the same as restoring and re-executing it: restores are
+    exact), which costs K lifts instead of K captures plus up to 3 executions and lifts for the compared arms.
     """
     cfg = config or EpisodeConfig()
     perturbation = perturbation or GraspPerturbation()
@@ -170,7 +205,7 @@ def select_grasps(
     cands = candidate_grasps(first, k, perturbation, seeds)
     timings["plan"] = time.perf_counter() - t
 
-    probs, reasons = [], []
+    probs, reasons, labels = [], [], []
     for cand in cands:
         t = time.perf_counter()
         restore_episode_state(env, snap)
@@ -182,30 +217,13 @@ def select_grasps(
         probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
         reasons.append(reject_reasons(ex, cfg))
         timings["predict"] += time.perf_counter() - t
+        t = time.perf_counter()
+        labels.append(lift_and_label(env, ex, cfg).cpu().numpy().astype(bool))
+        timings["lift"] += time.perf_counter() - t
     prob = np.stack(probs, axis=1)  # [B,K]
     reason = [list(r) for r in zip(*reasons, strict=True)]  # [B][K]
     valid = np.array([[r == "" for r in row] for row in reason], dtype=bool).reshape(prob.shape)
-    score, chosen = choose(prob, valid)
-
-    # the filter-only baseline: the first candidate the validity rule keeps (what the predictor's ranking adds
-    # beyond rejecting invalid grasps is predictor_label vs. filter_label)
-    _, first_valid = choose(np.zeros_like(prob), valid)
-    lifted: dict[tuple, np.ndarray] = {}
-
-    def lift(idx: np.ndarray) -> np.ndarray:
-        # restores are exact (tested), so the same candidates need not be lifted twice
-        if tuple(idx.tolist()) not in lifted:
-            restore_episode_state(env, snap)
-            g = _pick(cands, torch.as_tensor(idx, device=first.center.device))
-            ex = execute_grasp(env, g, cfg, cmd)
-            lifted[tuple(idx.tolist())] = lift_and_label(env, ex, cfg).cpu().numpy().astype(bool)
-        return lifted[tuple(idx.tolist())]
-
-    t = time.perf_counter()
-    pred_label = lift(chosen)
-    plan_label = lift(np.zeros_like(chosen))
-    filter_label = lift(first_valid)
-    timings["lift"] = time.perf_counter() - t
+    score, chosen = choose(prob, valid, margin)
     base = env.unwrapped
     return SelectionResult(
         seeds=[int(s) for s in seeds],
@@ -215,15 +233,20 @@ def select_grasps(
         score=score,
         reject_reason=reason,
         chosen=chosen,
-        predictor_label=pred_label,
-        planner_label=plan_label,
-        filter_label=filter_label,
+        label=np.stack(labels, axis=1),
         timings=timings,
     )
 
 
 # ------------------------------------------------------------------------------------------------ evaluation
-RATES = ("planner_success", "predictor_success", "filter_success", "chose_first_share")
+RATES = (
+    "planner_success",
+    "predictor_success",
+    "filter_success",
+    "random_success",
+    "oracle_success",
+    "chose_first_share",
+)
 
 
 def _rates(rows: list[tuple[bool, ...]]) -> dict[str, Any]:
@@ -245,6 +268,7 @@ def evaluate_selection(
     planner_perturbation: GraspPerturbation | None = None,
     config: EpisodeConfig | None = None,
     progress: bool = True,
+    margin: float = 0.0,
 ) -> dict:
     """Success of the planner's first choice vs. the predictor's pick over `episodes_per_object` seeded episodes.
 
@@ -268,12 +292,13 @@ def evaluate_selection(
         "k": int(k),
         "seed": int(seed),
         "episodes_per_object": int(episodes_per_object),
+        "margin": float(margin),
     }
     for split, ids in splits.items():
         split_rows, per_object = [], {}
         for oid in ids:
             env = env_factory(oid)
-            rows = []
+            rows, details = [], []
             try:
                 b = env.unwrapped.num_envs
                 seeds = [
@@ -284,14 +309,31 @@ def evaluate_selection(
                     n = len(part)
                     part = part + part[-1:] * (b - n)  # a batched env runs b episodes: pad, drop the padding
                     r = select_grasps(
-                        env, predictor, planner, part, k, perturbation, config, planner_perturbation
+                        env, predictor, planner, part, k, perturbation, config, planner_perturbation, margin
                     )
-                    cols = (r.planner_label, r.predictor_label, r.filter_label, r.chosen == 0)
-                    rows += [tuple(bool(c[j]) for c in cols) for j in range(n)]
+                    cols = (
+                        r.planner_label,
+                        r.predictor_label,
+                        r.filter_label,
+                        r.random_success,
+                        r.oracle_label,
+                        r.chosen == 0,
+                    )
+                    rows += [tuple(float(c[j]) for c in cols) for j in range(n)]
+                    details += [
+                        {
+                            "seed": int(r.seeds[j]),
+                            "probability": [round(float(x), 4) for x in r.probability[j]],
+                            "label": [int(x) for x in r.label[j]],
+                            "valid": [x == "" for x in r.reject_reason[j]],
+                            "chosen": int(r.chosen[j]),
+                        }
+                        for j in range(n)
+                    ]
                     bar.update(n)
             finally:
                 env.close()
-            per_object[oid] = _rates(rows)
+            per_object[oid] = {**_rates(rows), "episodes_detail": details}
             split_rows += rows
             log.info("%s/%s: %s", split, oid, per_object[oid])
         out["splits"][split] = {**_rates(split_rows), "per_object": per_object}
