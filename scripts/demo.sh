@@ -25,32 +25,36 @@ if [ "$SMOKE" = 1 ]; then
   OUT=${OUT:-runs/demo-smoke}
   OBJECTS="objects.ids=[004_sugar_box,008_pudding_box,005_tomato_soup_can]"
   PER_OBJECT=8; CHUNK=4; MAX_ATTEMPTS=16
-  SETS="vision,vision_depth_touch_both"; EPOCHS=1; EPISODES=2; K=3
+  SETS="vision,vision_depth_touch_both"; EPOCHS=1; EPISODES=2; K=3; MARGIN=0.1
   UNKNOWN="[005_tomato_soup_can]"
 else
   OUT=${OUT:-runs/demo}
   OBJECTS="objects=paper24"
   PER_OBJECT=24; CHUNK=12; MAX_ATTEMPTS=48
   SETS="vision,depth,touch_left,touch_both,vision_depth,vision_touch_left,vision_touch_both,depth_touch_both,vision_depth_touch_both"
-  EPOCHS=4; EPISODES=3; K=6
+  EPOCHS=4; EPISODES=4; K=6; MARGIN=0.1
   UNKNOWN="[003_cracker_box,009_gelatin_box,040_large_marker,077_rubiks_cube]"
 fi
 mkdir -p "$OUT"
 start=$(date +%s)
+stage_start=$start
+stage_done() { local now; now=$(date +%s); echo "[demo]   ($1 took $(( now - stage_start )) s)"; stage_start=$now; }
 echo "[demo] 1/4 collect -> $OUT/data"
 $PY -m maniskill_tactile.collect "$OBJECTS" out="$OUT/data" workers=2 num_samples=null \
   selection.enabled=false selection.fixed_scale=default \
   collection.valid_per_object=$PER_OBJECT collection.chunk_size=$CHUNK \
   collection.max_attempts_per_object=$MAX_ATTEMPTS \
   "balance.unknown_objects=$UNKNOWN" attempt.env.side_camera_size=112
+stage_done collect
 
 echo "[demo] 2/4 train {$SETS} x 3 folds -> $OUT/train"
 rm -rf "$OUT/train"
 $PY -m lightning_module.train -m experiment=cpu_small data.root="$OUT/data" \
   "modality=$SETS" data.fold=0,1,2 trainer.max_epochs=$EPOCHS \
   hydra.sweep.dir="$OUT/train"
+stage_done train
 
-echo "[demo] 3/4 grasp selection by the best predictor -> $OUT/train/selection_*"
+echo "[demo] 3/4 grasp selection by the best predictor -> $OUT/train/selection"
 best=$($PY - "$OUT/train" <<'PYEOF'
 import json, sys
 from pathlib import Path
@@ -60,13 +64,13 @@ print(best["_dir"] / "checkpoints" / "model.ckpt")
 PYEOF
 )
 echo "[demo]   predictor: $best"
-# two baselines: the analytic planner's own first choice, and a noisy planner (its first choice perturbed like the
-# dataset's attempts) -- the predictor ranks the same K candidates in both
-$PY -m lightning_module.select_grasps checkpoint="$best" dataset="$OUT/data" episodes=$EPISODES k=$K \
-  out="$OUT/train/selection_analytic_planner" env.side_camera_size=112
-$PY -m lightning_module.select_grasps checkpoint="$best" dataset="$OUT/data" episodes=$EPISODES k=$K \
-  out="$OUT/train/selection_noisy_planner" env.side_camera_size=112 'first_choice_noise={}'
+# every candidate is lifted, so the JSON also holds the random-pick rate (mean over the K candidates: what a planner
+# with the dataset's grasp noise gets) and the oracle (best of the K) for the same episodes
+$PY -m lightning_module.select_grasps checkpoint="$best" dataset="$OUT/data" episodes=$EPISODES k=$K margin=$MARGIN \
+  out="$OUT/train/selection" env.side_camera_size=112
+stage_done "grasp selection"
 
 echo "[demo] 4/4 report -> $OUT/report"
 $PY -m lightning_module.report "$OUT/train" --dataset "$OUT/data" --out "$OUT/report"
+stage_done report
 echo "[demo] done in $(( $(date +%s) - start )) s. Report: $OUT/report/report.md"

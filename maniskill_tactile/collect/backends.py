@@ -81,8 +81,12 @@ class AttemptBackend:
     def env(self, object_id: str, scale: float):
         key = (object_id, round(float(scale), 6))
         if key != self._key:
-            self.close()
+            # make the next env before closing this one: while one env lives, SAPIEN keeps its render context and
+            # compiled shaders; closing first made every object's first capture recompile them (~8 s on lavapipe)
+            old = self._env
             self._env, self._key = self.make_env(object_id, float(scale)), key
+            if old is not None and hasattr(old, "close"):
+                old.close()
         return self._env
 
     def run(self, object_id: str, scale: float, seeds: Sequence[int]) -> EpisodeResult:

@@ -279,7 +279,6 @@ def evaluate_selection(
     """
     from tqdm import tqdm
 
-    from maniskill_tactile.collect.seeds import derive_seed
 
     if episodes_per_object < 1:
         raise ValueError(f"episodes_per_object must be >= 1, got {episodes_per_object}")
@@ -294,48 +293,55 @@ def evaluate_selection(
         "episodes_per_object": int(episodes_per_object),
         "margin": float(margin),
     }
-    for split, ids in splits.items():
-        split_rows, per_object = [], {}
-        for oid in ids:
-            env = env_factory(oid)
-            rows, details = [], []
-            try:
-                b = env.unwrapped.num_envs
-                seeds = [
-                    derive_seed(seed, "grasp_selection", oid, 0.0, i) for i in range(episodes_per_object)
-                ]
-                for i in range(0, len(seeds), b):
-                    part = seeds[i : i + b]
-                    n = len(part)
-                    part = part + part[-1:] * (b - n)  # a batched env runs b episodes: pad, drop the padding
-                    r = select_grasps(
-                        env, predictor, planner, part, k, perturbation, config, planner_perturbation, margin
-                    )
-                    cols = (
-                        r.planner_label,
-                        r.predictor_label,
-                        r.filter_label,
-                        r.random_success,
-                        r.oracle_label,
-                        r.chosen == 0,
-                    )
-                    rows += [tuple(float(c[j]) for c in cols) for j in range(n)]
-                    details += [
-                        {
-                            "seed": int(r.seeds[j]),
-                            "probability": [round(float(x), 4) for x in r.probability[j]],
-                            "label": [int(x) for x in r.label[j]],
-                            "valid": [x == "" for x in r.reject_reason[j]],
-                            "chosen": int(r.chosen[j]),
-                        }
-                        for j in range(n)
-                    ]
-                    bar.update(n)
-            finally:
-                env.close()
-            per_object[oid] = {**_rates(rows), "episodes_detail": details}
-            split_rows += rows
-            log.info("%s/%s: %s", split, oid, per_object[oid])
-        out["splits"][split] = {**_rates(split_rows), "per_object": per_object}
+    env = None
+    try:
+        for split, ids in splits.items():
+            split_rows, per_object = [], {}
+            for oid in ids:
+                # the next env before closing the last: SAPIEN keeps its compiled shaders while one env lives
+                old, env = env, env_factory(oid)
+                if old is not None:
+                    old.close()
+                rows, details = _evaluate_object(
+                    env, predictor, planner, oid, episodes_per_object, k, seed, perturbation, config,
+                    planner_perturbation, margin, bar,
+                )  # fmt: skip
+                per_object[oid] = {**_rates(rows), "episodes_detail": details}
+                split_rows += rows
+                log.info("%s/%s: %s", split, oid, per_object[oid])
+            out["splits"][split] = {**_rates(split_rows), "per_object": per_object}
+    finally:
+        if env is not None:
+            env.close()
     bar.close()
     return out
+
+
+def _evaluate_object(
+    env, predictor, planner, oid, episodes, k, seed, perturbation, config, planner_perturbation, margin, bar
+) -> tuple[list[tuple[float, ...]], list[dict]]:
+    """The RATES rows and per-episode details of one object's `episodes` selection episodes."""
+    from maniskill_tactile.collect.seeds import derive_seed
+
+    b = env.unwrapped.num_envs
+    seeds = [derive_seed(seed, "grasp_selection", oid, 0.0, i) for i in range(episodes)]
+    rows, details = [], []
+    for i in range(0, len(seeds), b):
+        part = seeds[i : i + b]
+        n = len(part)
+        part = part + part[-1:] * (b - n)  # a batched env runs b episodes: pad, drop the padding
+        r = select_grasps(env, predictor, planner, part, k, perturbation, config, planner_perturbation, margin)
+        cols = (r.planner_label, r.predictor_label, r.filter_label, r.random_success, r.oracle_label, r.chosen == 0)
+        rows += [tuple(float(c[j]) for c in cols) for j in range(n)]
+        details += [
+            {
+                "seed": int(r.seeds[j]),
+                "probability": [round(float(x), 4) for x in r.probability[j]],
+                "label": [int(x) for x in r.label[j]],
+                "valid": [x == "" for x in r.reject_reason[j]],
+                "chosen": int(r.chosen[j]),
+            }
+            for j in range(n)
+        ]
+        bar.update(n)
+    return rows, details
