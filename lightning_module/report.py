@@ -250,6 +250,20 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                 md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {v['episodes']} | "
                           f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
                           f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {extra} |\n")
+        from maniskill_tactile.grasp.selection import margin_sweep  # noqa: PLC0415 - only with selection results
+
+        sweeps = [(p, margin_sweep(json.loads(p.read_text()))) for p in selection]
+        sweeps = [(p, sw) for p, sw in sweeps if sw]
+        if sweeps:
+            margins = sorted({m for _, sw in sweeps for v in sw.values() for m in v})
+            md.append("\nThe same episodes replayed with other margins (keep a valid first choice unless a candidate's "
+                      "P(success) beats it by more than the margin; 0 = plain argmax). This reuses the test episodes, "
+                      "so it shows how sensitive the rule is, it does not tune it.\n\n"
+                      "| run | objects | " + " | ".join(f"margin {m:g}" for m in margins) + " |\n"
+                      "|---|---|" + "---|" * len(margins) + "\n")
+            for p, sw in sweeps:
+                for split, v in sw.items():
+                    md.append(f"| {p.parent.name} | {split} | " + " | ".join(_pct(v[m]) if m in v else "–" for m in margins) + " |\n")
     if dataset is not None:
         from maniskill_tactile.collect.viewer import render_grid  # noqa: PLC0415 - optional dependency on the dataset
 

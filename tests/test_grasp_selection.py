@@ -24,6 +24,7 @@ from maniskill_tactile.grasp.selection import (
     candidate_grasps,
     choose,
     evaluate_selection,
+    margin_sweep,
     restore_episode_state,
     save_episode_state,
     select_grasps,
@@ -76,6 +77,16 @@ def test_choice_is_the_argmax_over_valid_candidates():
     # the filter-only baseline is the same rule on equal scores: the first valid candidate
     _, first_valid = choose(np.zeros((4, 3)), np.vstack([valid, [False, True, True]]))
     assert first_valid.tolist() == [0, 0, 0, 1]
+
+
+def test_margin_sweep_replays_the_rule_on_recorded_episodes():
+    ep = [  # first choice fails; candidate 1 holds and scores +0.15 above it; candidate 2 is invalid
+        {"probability": [0.5, 0.65, 0.99], "label": [0, 1, 1], "valid": [True, True, False]},
+        {"probability": [0.7, 0.75, 0.1], "label": [1, 0, 0], "valid": [True, True, True]},  # +0.05: a bad switch
+    ]
+    result = {"splits": {"known": {"per_object": {"a": {"episodes_detail": ep}}}}}
+    sweep = margin_sweep(result, margins=(0.0, 0.1, 0.2))["known"]
+    assert sweep == {0.0: 0.5, 0.1: 1.0, 0.2: 0.5}
 
 
 def test_margin_keeps_the_first_choice_unless_a_candidate_clearly_beats_it():

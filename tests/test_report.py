@@ -85,3 +85,10 @@ def test_grasp_selection_table(ablation, tmp_path):
                     "random_success": 0.3, "oracle_success": 0.9}}}))
     text = report.write_report([ablation], tmp_path / "r").read_text()
     assert "| selection_noisy_planner | unknown | 4 | 0.1 | 10 | 40.0 | 50.0 | +10.0 | 45.0 | 30.0 | 90.0 |" in text
+    assert "margin 0.05" not in text  # no per-episode details: no sensitivity table
+    detail = {"probability": [0.4, 0.9], "label": [0, 1], "valid": [True, True]}
+    (sel / "grasp_selection.json").write_text(json.dumps({"k": 2, "splits": {"known": {
+        "episodes": 1, "planner_success": 0.0, "predictor_success": 1.0,
+        "per_object": {"a": {"episodes_detail": [detail]}}}}}))
+    text = report.write_report([ablation], tmp_path / "r").read_text()
+    assert "| selection_noisy_planner | known | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 |" in text  # +0.5 beats all margins

@@ -345,3 +345,22 @@ def _evaluate_object(
         ]
         bar.update(n)
     return rows, details
+
+
+def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 0.3)) -> dict[str, dict]:
+    """Predictor success per split if `choose` had used each margin, from a result's per-episode details.
+
+    Every candidate was lifted, so any rule can be replayed on the recorded probabilities and outcomes. This
+    reuses the test episodes: a diagnostic of the rule, not a way to tune it. {split: {margin: success}}.
+    """
+    out: dict[str, dict] = {}
+    for split, v in result["splits"].items():
+        eps = [e for o in v.get("per_object", {}).values() for e in o.get("episodes_detail", [])]
+        if not eps:
+            continue
+        prob = np.array([e["probability"] for e in eps], dtype=float)
+        valid = np.array([e["valid"] for e in eps], dtype=bool)
+        label = np.array([e["label"] for e in eps], dtype=float)
+        rows = np.arange(len(eps))
+        out[split] = {float(m): float(label[rows, choose(prob, valid, m)[1]].mean()) for m in margins}
+    return out
