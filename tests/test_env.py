@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from mani_skill.utils.structs.pose import Pose
 
 import maniskill_tactile  # noqa: F401  (registers the task)
 from maniskill_tactile import keys
@@ -86,6 +87,26 @@ def test_seeded_reset_places_the_object_reproducibly(env):
     assert torch.allclose(a, c, atol=1e-6) and not torch.allclose(a, b)
     assert float(a[0, 2]) == pytest.approx(0.03, abs=2e-3)  # resting on the table
     assert (a[0, :2].abs() <= base.workspace + 1e-3).all()
+
+
+def test_state_dict_carries_the_task_marks(env):
+    base = env.unwrapped
+    env.reset(seed=11)
+    state = base.get_state_dict()
+    assert set(state["task"]) == {"init_obj_pose", "lift_start", "drive_targets"}
+    assert base.get_state().shape[0] == base.num_envs  # still flattens (all task entries are [B, ...])
+    base.mark_lift_start()
+    base.obj.set_pose(Pose.create_from_pq(torch.tensor([[0.05, 0.0, 0.2]])))
+    base.agent.robot.set_joint_drive_targets(
+        torch.zeros_like(state["task"]["drive_targets"]), joints=base.agent.robot.get_active_joints()
+    )
+    moved = base.evaluate()
+    assert float(moved["obj_shift"][0]) > 0.01 and torch.isfinite(base._lift_start).all()
+    base.set_state_dict(state)
+    back = base.evaluate()
+    assert float(back["obj_shift"][0]) < 1e-6 and float(back["obj_com_dz"][0]) == pytest.approx(0.0, abs=1e-6)
+    assert torch.isnan(base._lift_start).all()  # the lift mark of after the save is undone
+    torch.testing.assert_close(base.agent.robot.get_drive_targets(), state["task"]["drive_targets"])
 
 
 def test_success_needs_a_lift():

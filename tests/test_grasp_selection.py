@@ -184,7 +184,7 @@ def test_state_restore_replays_the_same_capture(light):
         ex = execute_grasp(light, cand, commander=cmd)
         samples.append(episode_sample(light, [12], ex, torch.zeros(1, dtype=torch.bool)))
         lift_and_label(light, ex)  # move everything far from the saved state before restoring again
-    torch.testing.assert_close(obj, snap.sim["actors"][base.obj.name][:, :7])
+    torch.testing.assert_close(obj, snap.state["actors"][base.obj.name][:, :7])
     for k in (keys.PAD_FORCE, keys.GRIPPER_WIDTH, keys.OBJECT_POSE, keys.TACTILE_LEFT_RGB, keys.SIDE_DEPTH):
         np.testing.assert_array_equal(samples[0][k], samples[1][k], err_msg=k)
 

@@ -235,6 +235,37 @@ class TactileGraspStabilityEnv(BaseEnv):
         self.obj.set_angular_velocity(torch.zeros_like(self.obj.angular_velocity))
 
     # ---------------------------------------------------------------------------------------------------------------
+    def get_state_dict(self) -> dict:
+        """ManiSkill's state (actor / articulation poses and velocities, controller) plus ``task``: what this task's
+        episode depends on beyond them -- the initial object pose (``obj_shift``, ``obj_com_dz``), the lift start
+        (``success``) and the robot's joint drive targets (the arm holds them; a restore without them springs back
+        to the previous targets). All [B, ...] float tensors, so ``get_state()`` flattens them as well (ManiSkill's
+        ``set_state()`` rebuilds only the actors and articulations from a flat vector)."""
+        state = super().get_state_dict()
+        state["task"] = dict(
+            init_obj_pose=self._init_obj_pose.clone(),
+            lift_start=self._lift_start.clone(),
+            drive_targets=self.agent.robot.get_drive_targets().clone(),
+        )
+        return state
+
+    def set_state_dict(self, state: dict, env_idx: torch.Tensor | None = None) -> None:
+        """Inverse of `get_state_dict` (also restores the controller, which ``BaseEnv.set_state_dict`` leaves alone)."""
+        super().set_state_dict(state, env_idx)
+        if "controller" in state:
+            self.agent.set_controller_state(state["controller"])
+        task = state.get("task")
+        if task is None:
+            return
+        rows = slice(None) if env_idx is None else env_idx
+        self._init_obj_pose[rows] = task["init_obj_pose"][rows].to(self._init_obj_pose)
+        self._lift_start[rows] = task["lift_start"][rows].to(self._lift_start)
+        robot = self.agent.robot
+        targets = robot.get_drive_targets().clone()
+        targets[rows] = task["drive_targets"][rows].to(targets)
+        robot.set_joint_drive_targets(targets, joints=robot.get_active_joints())
+        self.agent.controller.reset()
+
     def pad_forces(self) -> torch.Tensor:
         """[B,2] newtons, normal force from the object on the (left, right) pad."""
         return scene_parts.pad_forces(self.scene, self.agent, self.obj)

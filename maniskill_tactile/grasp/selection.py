@@ -47,15 +47,12 @@ class Predictor(Protocol):
 class EpisodeSnapshot:
     """Everything an attempt depends on after `reset_episode`, so a restore replays it exactly.
 
-    ManiSkill's `get_state_dict` holds actor/articulation poses and velocities only; the joint drive targets, the
-    task's per-episode marks (initial object pose for `obj_shift`/`obj_tilt`, lift start) and the tactile noise
-    generator are kept beside it.
+    The env's `get_state_dict()` (ManiSkill's poses, velocities and controller state, plus the task's initial object
+    pose, lift start and joint drive targets: `TactileGraspStabilityEnv.get_state_dict`), the tactile noise generator
+    (one for all sub-scenes, so not in the batched state dict) and the step counter.
     """
 
-    sim: dict
-    drive_targets: torch.Tensor
-    init_obj_pose: torch.Tensor
-    lift_start: torch.Tensor
+    state: dict
     tactile_rng: torch.Tensor | None
     elapsed_steps: torch.Tensor
 
@@ -68,28 +65,18 @@ def save_episode_state(env) -> EpisodeSnapshot:
     base = env.unwrapped
     gen = getattr(base.tactile, "generator", None)
     return EpisodeSnapshot(
-        sim=_clone(base.get_state_dict()),
-        drive_targets=base.agent.robot.get_drive_targets().clone(),
-        init_obj_pose=base._init_obj_pose.clone(),
-        lift_start=base._lift_start.clone(),
+        state=_clone(base.get_state_dict()),
         tactile_rng=None if gen is None else gen.get_state(),
-        elapsed_steps=base._elapsed_steps.clone(),
+        elapsed_steps=base.elapsed_steps.clone(),
     )
 
 
 def restore_episode_state(env, snap: EpisodeSnapshot) -> None:
     base = env.unwrapped
-    base.set_state_dict(_clone(snap.sim))
-    if "controller" in snap.sim:  # BaseEnv.set_state_dict leaves the controller alone
-        base.agent.set_controller_state(snap.sim["controller"])
-    robot = base.agent.robot
-    robot.set_joint_drive_targets(snap.drive_targets.clone(), joints=robot.get_active_joints())
-    base.agent.controller.reset()
-    base._init_obj_pose = snap.init_obj_pose.clone()
-    base._lift_start = snap.lift_start.clone()
+    base.set_state_dict(_clone(snap.state))
     if snap.tactile_rng is not None:
         base.tactile.generator.set_state(snap.tactile_rng)
-    base._elapsed_steps = snap.elapsed_steps.clone()
+    base._elapsed_steps = snap.elapsed_steps.clone()  # BaseEnv has no setter for its TimeLimit counter
 
 
 # ------------------------------------------------------------------------------------------------ candidates
