@@ -3,7 +3,7 @@
 #   set-up -> collect a small dataset -> train the paper's 9 modality sets with 3-fold CV (64 px) -> report
 #   -> grasp selection by the best predictor vs. the planner's first choice.
 # Usage: scripts/demo.sh [--smoke] [--out DIR]
-#   default  ~50 min measured on 2 shared CPU cores (24 objects, 9 modality sets x 3 folds)
+#   default  ~28 min measured on this 2-core CPU (24 objects, 9 modality sets x 3 folds, 2 grasp-selection runs)
 #   --smoke  a few minutes (3 objects, 2 modality sets x 3 folds, 1 epoch): what CI runs
 # Re-running resumes the collection (nothing is re-simulated) and re-trains.
 set -euo pipefail
@@ -54,7 +54,7 @@ $PY -m lightning_module.train -m experiment=cpu_small data.root="$OUT/data" \
   hydra.sweep.dir="$OUT/train"
 stage_done train
 
-echo "[demo] 3/4 grasp selection by the best predictor -> $OUT/train/selection"
+echo "[demo] 3/4 grasp selection by the best predictor -> $OUT/train/selection_*"
 best=$($PY - "$OUT/train" <<'PYEOF'
 import json, sys
 from pathlib import Path
@@ -64,10 +64,14 @@ print(best["_dir"] / "checkpoints" / "model.ckpt")
 PYEOF
 )
 echo "[demo]   predictor: $best"
-# every candidate is lifted, so the JSON also holds the random-pick rate (mean over the K candidates: what a planner
-# with the dataset's grasp noise gets) and the oracle (best of the K) for the same episodes
-$PY -m lightning_module.select_grasps checkpoint="$best" dataset="$OUT/data" episodes=$EPISODES k=$K margin=$MARGIN \
-  out="$OUT/train/selection" env.side_camera_size=112
+# two planners: the analytic planner's own first choice, and a noisy planner (its first choice perturbed like the
+# dataset's attempts); the predictor ranks K candidates around each. Every candidate is lifted, so each JSON also
+# holds the random-pick rate (mean over the K) and the oracle (best of the K) of the same episodes.
+for planner in analytic_planner noisy_planner; do
+  noise=(); [ "$planner" = noisy_planner ] && noise=('first_choice_noise={}')
+  $PY -m lightning_module.select_grasps checkpoint="$best" dataset="$OUT/data" episodes=$EPISODES k=$K \
+    margin=$MARGIN out="$OUT/train/selection_$planner" env.side_camera_size=112 "${noise[@]}"
+done
 stage_done "grasp selection"
 
 echo "[demo] 4/4 report -> $OUT/report"
