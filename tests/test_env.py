@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from mani_skill.utils.geometry.rotation_conversions import quaternion_apply, quaternion_multiply
 from mani_skill.utils.structs.pose import Pose
 
 import maniskill_tactile  # noqa: F401  (registers the task)
@@ -107,6 +108,27 @@ def test_state_dict_carries_the_task_marks(env):
     assert float(back["obj_shift"][0]) < 1e-6 and float(back["obj_com_dz"][0]) == pytest.approx(0.0, abs=1e-6)
     assert torch.isnan(base._lift_start).all()  # the lift mark of after the save is undone
     torch.testing.assert_close(base.agent.robot.get_drive_targets(), state["task"]["drive_targets"])
+
+
+def test_disturbance_measures_follow_the_centre_of_mass(env):
+    # the "disturbed" rule reads obj_shift (xy) and obj_com_dz (centre-of-mass height), not the rotation alone:
+    # turning the object about its own centre of mass (a ball or a lying can rolling in place) moves neither
+    base = env.unwrapped
+    env.reset(seed=3)
+    p0 = base.obj.pose.p.clone()
+    q0 = base.obj.pose.q.clone()
+    com = p0 + quaternion_apply(q0, base._obj_com_local)
+    tilt = torch.tensor([[np.cos(0.25), np.sin(0.25), 0.0, 0.0]])  # 0.5 rad about the world x axis
+    q1 = quaternion_multiply(tilt, q0)
+    p1 = com - quaternion_apply(q1, base._obj_com_local)  # same centre of mass, rotated about it
+    base.obj.set_pose(Pose.create_from_pq(p1, q1))
+    info = base.evaluate()
+    assert float(info["obj_tilt"][0]) == pytest.approx(0.5, abs=1e-4)
+    assert abs(float(info["obj_com_dz"][0])) < 1e-6
+    base.obj.set_pose(Pose.create_from_pq(p0 + torch.tensor([[0.0, 0.0, 0.01]]), q0))
+    info = base.evaluate()
+    assert float(info["obj_com_dz"][0]) == pytest.approx(0.01, abs=1e-6)
+    assert float(info["obj_shift"][0]) < 1e-6 and float(info["obj_tilt"][0]) < 1e-3
 
 
 def test_success_needs_a_lift():
