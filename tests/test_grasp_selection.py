@@ -20,7 +20,6 @@ from maniskill_tactile.grasp.episode import (
 )
 from maniskill_tactile.grasp.planner import AnalyticPlanner, Grasp, GraspPerturbation
 from maniskill_tactile.grasp.selection import (
-    _pick,
     candidate_grasps,
     choose,
     evaluate_selection,
@@ -58,13 +57,6 @@ def test_candidates_are_seeded_and_start_with_the_first_choice():
     torch.testing.assert_close(arr[:, 1], torch.stack([g.as_array()[0] for g in c]))
     with pytest.raises(ValueError, match="k"):
         candidate_grasps(first, 0, CANDIDATES, [1, 2])
-
-
-def test_pick_gathers_one_candidate_per_sub_scene():
-    cands = candidate_grasps(_grasp(3), 3, CANDIDATES, [1, 2, 3])
-    g = _pick(cands, torch.tensor([2, 0, 1]))
-    for i, j in enumerate([2, 0, 1]):
-        torch.testing.assert_close(g.as_array()[i], cands[j].as_array()[i])
 
 
 def test_choice_is_the_argmax_over_valid_candidates():

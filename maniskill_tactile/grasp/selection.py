@@ -105,17 +105,6 @@ def choose(prob: np.ndarray, valid: np.ndarray, margin: float = 0.0) -> tuple[np
     return score, np.where(keep_first, 0, best)
 
 
-def _pick(cands: list[Grasp], idx: torch.Tensor) -> Grasp:
-    """Sub-scene i gets candidate idx[i] (a gather over the candidate axis, no loop over sub-scenes)."""
-    b = idx.shape[0]
-    rows = torch.arange(b, device=idx.device)
-
-    def g(name):
-        return torch.stack([getattr(c, name) for c in cands], dim=0)[idx, rows]
-
-    return Grasp(*(g(f.name) for f in dataclasses.fields(Grasp)))
-
-
 # ------------------------------------------------------------------------------------------------ selection
 @dataclass
 class SelectionResult:
