@@ -243,8 +243,8 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                   "| run | objects | K | margin | episodes | planner's first choice | predictor's choice | gain (pp) "
                   "| first valid | random | oracle |\n"
                   "|---|---|---|---|---|---|---|---|---|---|---|\n")
-        for p in selection:
-            s = json.loads(p.read_text())
+        results = [(p, json.loads(p.read_text())) for p in selection]
+        for p, s in results:
             for split, v in s["splits"].items():
                 extra = " | ".join(_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))
                 md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {v['episodes']} | "
@@ -252,7 +252,7 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                           f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {extra} |\n")
         from maniskill_tactile.grasp.selection import margin_sweep  # noqa: PLC0415 - only with selection results
 
-        sweeps = [(p, margin_sweep(json.loads(p.read_text()))) for p in selection]
+        sweeps = [(p, margin_sweep(s)) for p, s in results]
         sweeps = [(p, sw) for p, sw in sweeps if sw]
         if sweeps:
             margins = sorted({m for _, sw in sweeps for v in sw.values() for m in v})

@@ -106,6 +106,11 @@ def choose(prob: np.ndarray, valid: np.ndarray, margin: float = 0.0) -> tuple[np
 
 
 # ------------------------------------------------------------------------------------------------ selection
+def _valid(reasons: list[list[str]]) -> np.ndarray:
+    """[B][K] reject reasons -> [B,K] bool, True where the candidate was kept ("")."""
+    return np.array([[r == "" for r in row] for row in reasons], dtype=bool)
+
+
 @dataclass
 class SelectionResult:
     """One selection episode per sub-scene (B), K candidates each."""
@@ -124,6 +129,11 @@ class SelectionResult:
         return self.label[np.arange(len(idx)), idx]
 
     @property
+    def valid(self) -> np.ndarray:
+        """[B,K] bool, the candidates the validity rule keeps."""
+        return _valid(self.reject_reason)
+
+    @property
     def predictor_label(self) -> np.ndarray:
         """[B] bool, lift of the chosen candidate."""
         return self._at(self.chosen)
@@ -136,8 +146,7 @@ class SelectionResult:
     @property
     def filter_label(self) -> np.ndarray:
         """[B] bool, lift of the first candidate the validity rule keeps (the filter alone, no predictor)."""
-        valid = np.array([[r == "" for r in row] for row in self.reject_reason], dtype=bool)
-        return self._at(choose(np.zeros(self.label.shape), valid)[1])
+        return self._at(choose(np.zeros(self.label.shape), self.valid)[1])
 
     @property
     def oracle_label(self) -> np.ndarray:
@@ -198,8 +207,7 @@ def select_grasps(
         timings["lift"] += time.perf_counter() - t
     prob = np.stack(probs, axis=1)  # [B,K]
     reason = [list(r) for r in zip(*reasons, strict=True)]  # [B][K]
-    valid = np.array([[r == "" for r in row] for row in reason], dtype=bool).reshape(prob.shape)
-    score, chosen = choose(prob, valid, margin)
+    score, chosen = choose(prob, _valid(reason).reshape(prob.shape), margin)
     base = env.unwrapped
     return SelectionResult(
         seeds=[int(s) for s in seeds],
@@ -254,7 +262,6 @@ def evaluate_selection(
     object, 0, episode)`, disjoint from the collection's seeds. Returns the `grasp_selection.json` dict.
     """
     from tqdm import tqdm
-
 
     if episodes_per_object < 1:
         raise ValueError(f"episodes_per_object must be >= 1, got {episodes_per_object}")
@@ -314,7 +321,7 @@ def _evaluate_object(
                 "seed": int(r.seeds[j]),
                 "probability": [round(float(x), 4) for x in r.probability[j]],
                 "label": [int(x) for x in r.label[j]],
-                "valid": [x == "" for x in r.reject_reason[j]],
+                "valid": r.valid[j].tolist(),
                 "chosen": int(r.chosen[j]),
             }
             for j in range(n)
