@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytorch_lightning as pl
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from maniskill_tactile import keys
 
@@ -91,8 +91,36 @@ class GraspDataset(Dataset):
         r = self.index.iloc[i]
         item = {m: to_chw(a) for m, a in self.raw(i).items()}
         item.update(label=torch.tensor(float(r["label"])), object_id=str(r["object_id"]),
-                    sample_id=int(r["sample_id"]))
+                    sample_id=int(r["sample_id"]), group=int(r["seed"]))
         return item
+
+
+class GroupBatchSampler(Sampler):
+    """Training batches of whole groups (rows sharing an index ``seed``: the K candidates of one grasp-selection
+    episode), groups shuffled every epoch, so a ranking loss finds its pairs inside a batch. A batch is closed
+    before the group that would take it past ``batch_size``."""
+
+    def __init__(self, groups, batch_size: int, seed: int = 0):
+        _, inv = np.unique(np.asarray(groups), return_inverse=True)
+        self.members = [np.flatnonzero(inv == g) for g in range(inv.max() + 1)] if len(inv) else []
+        self.batch_size, self.seed, self.epoch = int(batch_size), int(seed), 0
+
+    def _batches(self, epoch: int) -> list[list[int]]:
+        out, batch = [], []
+        for g in np.random.default_rng([self.seed, epoch]).permutation(len(self.members)):
+            if batch and len(batch) + len(self.members[g]) > self.batch_size:
+                out.append(batch)
+                batch = []
+            batch += self.members[g].tolist()
+        return out + ([batch] if batch else [])
+
+    def __iter__(self):
+        batches = self._batches(self.epoch)
+        self.epoch += 1
+        return iter(batches)
+
+    def __len__(self) -> int:
+        return len(self._batches(self.epoch))
 
 
 def read_index(root: str | Path) -> pd.DataFrame:
@@ -138,7 +166,8 @@ class GraspDataModule(pl.LightningDataModule):
 
     def __init__(self, root: str, modalities, touch_source: str = "rgb", n_samples: int | None = None,
                  fold: int = 0, n_folds: int = 3, test_fraction: float = 0.2, split_seed: int = 0,
-                 batch_size: int = 32, num_workers: int = 0, norm_samples: int = 256, pin_memory: bool = False):
+                 batch_size: int = 32, num_workers: int = 0, norm_samples: int = 256, pin_memory: bool = False,
+                 group_batches: bool = False):
         super().__init__()
         self.root = Path(root)
         self.modalities = check_modalities(modalities)
@@ -148,6 +177,7 @@ class GraspDataModule(pl.LightningDataModule):
         self.test_fraction, self.split_seed = test_fraction, split_seed
         self.batch_size, self.num_workers, self.pin_memory = batch_size, num_workers, pin_memory
         self.norm_samples = norm_samples
+        self.group_batches = bool(group_batches)
         self.train_set = self.test_set = self.unknown_set = None
         if not 0 <= fold < n_folds:
             raise ValueError(f"fold={fold} must be in 0..{n_folds - 1}")
@@ -162,8 +192,10 @@ class GraspDataModule(pl.LightningDataModule):
             raise ValueError(f"{self.root}/index.csv has no known-object samples")
         budget = known.iloc[budget_indices(known["object_id"], known["label"], self.n_samples, self.split_seed)]
         budget = budget.reset_index(drop=True)
+        # grasp-selection candidates (index column "candidate") of one episode share a saved state: keep them together
+        groups = budget["seed"] if "candidate" in budget.columns else None
         train_idx, test_idx = fold_splits(budget["object_id"], budget["label"], self.n_folds, self.test_fraction,
-                                          self.split_seed)[self.fold]
+                                          self.split_seed, groups)[self.fold]
         self.train_set = GraspDataset(self.root, budget.iloc[train_idx], self.keys)
         self.test_set = GraspDataset(self.root, budget.iloc[test_idx], self.keys)
         self.unknown_set = GraspDataset(self.root, unknown, self.keys) if len(unknown) else None
@@ -201,6 +233,10 @@ class GraspDataModule(pl.LightningDataModule):
                           pin_memory=self.pin_memory, persistent_workers=self.num_workers > 0)
 
     def train_dataloader(self) -> DataLoader:
+        if self.group_batches:
+            sampler = GroupBatchSampler(self.train_set.index["seed"], self.batch_size, self.split_seed)
+            return DataLoader(self.train_set, batch_sampler=sampler, num_workers=self.num_workers,
+                              pin_memory=self.pin_memory, persistent_workers=self.num_workers > 0)
         return self._loader(self.train_set, shuffle=True)
 
     def val_dataloader(self) -> DataLoader:

@@ -50,10 +50,22 @@ def budget_indices(object_ids, labels, n: int | None, seed: int = 0) -> np.ndarr
 
 
 def fold_splits(
-    object_ids, labels, n_folds: int = 3, test_fraction: float = 0.2, seed: int = 0
+    object_ids, labels, n_folds: int = 3, test_fraction: float = 0.2, seed: int = 0, groups=None
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n_folds`` (train, test) index pairs; test sets disjoint across folds, each fold an exact
-    (1 - test_fraction)/test_fraction split, stratified by (object, label). Indices are sorted."""
+    (1 - test_fraction)/test_fraction split, stratified by (object, label). Indices are sorted.
+
+    ``groups`` (e.g. the episode seed of grasp-selection candidates, which share one saved state): samples of
+    a group stay in one part, so no test sample shares a state with a training one. Groups are dealt like
+    samples, stratified by (object, label of the group's first sample); the split is then exact in groups."""
+    if groups is not None:
+        g = np.asarray(groups)
+        if g.shape != np.asarray(labels).shape:
+            raise ValueError(f"groups must be 1-D like labels, got {g.shape} and {np.asarray(labels).shape}")
+        uniq, first, inv = np.unique(g, return_index=True, return_inverse=True)
+        folds = fold_splits(np.asarray(object_ids)[first], np.asarray(labels)[first], n_folds, test_fraction, seed)
+        all_idx = np.arange(len(g))
+        return [(all_idx[~np.isin(inv, te)], all_idx[np.isin(inv, te)]) for _, te in folds]
     parts_f = 1.0 / test_fraction
     n_parts = int(round(parts_f))
     if abs(parts_f - n_parts) > 1e-6 or n_parts < 2:

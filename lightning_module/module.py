@@ -28,18 +28,22 @@ class GraspStabilityModule(pl.LightningModule):
         hidden_dim, dropout: the MLP head.
         pretrained: optional local ResNet-18 state dict for every trunk (never downloaded).
         augment: BatchAugment kwargs (hflip, shift, brightness, contrast); all 0 = off, as in the paper.
+        rank_weight: weight of a pairwise ranking term added to the BCE: within each group of a batch (the
+            candidates of one grasp-selection episode, ``data.group_batches=true``), softplus(-(z_held - z_failed))
+            over every (held, failed) pair; 0 = BCE only, as in the paper.
     """
 
     def __init__(self, modalities, in_channels: dict, norm: dict, image_size: int = 224, touch_source: str = "rgb",
                  depth_replicate: bool = False, lr: float = 5e-4, weight_decay: float = 0.0, hidden_dim: int = 256,
-                 dropout: float = 0.0, pretrained: str | None = None, augment: dict | None = None):
+                 dropout: float = 0.0, pretrained: str | None = None, augment: dict | None = None,
+                 rank_weight: float = 0.0):
         super().__init__()
         modalities = check_modalities(modalities)
         self.save_hyperparameters({
             "modalities": modalities, "in_channels": dict(in_channels), "norm": {m: dict(v) for m, v in norm.items()},
             "image_size": int(image_size), "touch_source": touch_source, "depth_replicate": bool(depth_replicate),
             "lr": lr, "weight_decay": weight_decay, "hidden_dim": hidden_dim, "dropout": dropout,
-            "pretrained": pretrained, "augment": dict(augment or {}),
+            "pretrained": pretrained, "augment": dict(augment or {}), "rank_weight": float(rank_weight),
         })
         self.net = FusionNet(modalities, in_channels, image_size, norm, replicate_1ch=depth_replicate,
                              hidden_dim=hidden_dim, dropout=dropout, pretrained=pretrained)
@@ -64,6 +68,10 @@ class GraspStabilityModule(pl.LightningModule):
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         loss, logits, y = self.model_step(batch, train=True)
+        if self.hparams.rank_weight > 0:
+            rank = pairwise_rank_loss(logits, y, batch["group"])
+            self.log("train/rank_loss", rank, on_step=False, on_epoch=True, batch_size=len(y))
+            loss = loss + self.hparams.rank_weight * rank
         self.train_acc(logits, y.int())
         self.log("train/loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=len(y))
         self.log("train/acc", self.train_acc, on_step=False, on_epoch=True, prog_bar=True, batch_size=len(y))
@@ -84,3 +92,11 @@ class GraspStabilityModule(pl.LightningModule):
 
     def configure_optimizers(self):
         return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+
+
+def pairwise_rank_loss(logits: torch.Tensor, label: torch.Tensor, group: torch.Tensor) -> torch.Tensor:
+    """Mean softplus(-(z_i - z_j)) over pairs of one group with label_i > label_j (0 when a batch has none)."""
+    better = (group[:, None] == group[None, :]) & (label[:, None] > label[None, :])
+    if not better.any():
+        return logits.sum() * 0.0  # keeps the graph (and DDP's unused-parameter check) intact
+    return nn.functional.softplus(-(logits[:, None] - logits[None, :])[better]).mean()

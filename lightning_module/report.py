@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from maniskill_tactile.keys import REJECT_REASONS
+
 log = logging.getLogger(__name__)
 
 # Chumbley et al., CRV 2022 — Table I (known objects, 10,000 samples) and Table III (unknown objects, average).
@@ -240,14 +242,18 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                   "predictor's choice among K candidates, from the same saved states; every candidate is lifted, so "
                   "*random* (mean over the K) and *oracle* (some candidate held: the most any ranking of these "
                   "candidates could reach) come from the same episodes.\n\n"
-                  "| run | objects | K | margin | episodes | planner's first choice | predictor's choice | gain (pp) "
-                  "| first valid | random | oracle |\n"
-                  "|---|---|---|---|---|---|---|---|---|---|---|\n")
+                  "*Also chooses* names the rejected candidates the predictor may pick (\"–\": only those the validity "
+                  "rule keeps, as in the dataset; a predictor trained on recorded candidates can rank the others).\n\n"
+                  "| run | objects | K | margin | also chooses | episodes | planner's first choice | predictor's choice "
+                  "| gain (pp) | first valid | random | oracle |\n"
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
         results = [(p, json.loads(p.read_text())) for p in selection]
         for p, s in results:
+            skip = s.get("skip_reasons", REJECT_REASONS)
+            also = ", ".join(r for r in REJECT_REASONS if r not in skip) or "–"
             for split, v in s["splits"].items():
                 extra = " | ".join(_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))
-                md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {v['episodes']} | "
+                md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {also} | {v['episodes']} | "
                           f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
                           f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {extra} |\n")
         from maniskill_tactile.grasp.selection import margin_sweep  # noqa: PLC0415 - only with selection results

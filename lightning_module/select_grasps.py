@@ -3,6 +3,8 @@
     python -m lightning_module.select_grasps checkpoint=RUN/checkpoints/model.ckpt dataset=data/tiny \\
         episodes=20 k=8 out=RUN/selection
     python -m lightning_module.select_grasps checkpoint=... objects=[005_tomato_soup_can] unknown=[009_gelatin_box]
+    # every candidate (rejected ones too) of other episodes as a training dataset for a ranking predictor
+    python -m lightning_module.select_grasps checkpoint=... dataset=data/tiny splits=[known] seed=1 record=data/cand
 
 Arguments are ``key=value`` (OmegaConf dotlist, fields of ``SelectConfig``). ``dataset=`` takes the objects, their
 scales and their known/unknown split from the dataset's index.csv. Writes ``<out>/grasp_selection.json`` (read by
@@ -34,6 +36,9 @@ class SelectConfig:
     k: int = 8  # candidates per episode (the planner's first choice + k-1 perturbations)
     margin: float = 0.0  # keep a valid first choice unless a candidate's P(success) beats it by more than this
     seed: int = 0  # episode seeds derive from it (disjoint from the collection's)
+    splits: list[str] | None = None  # which of the dataset's splits to run (default: all)
+    skip_reasons: list[str] | None = None  # reject reasons never chosen (default: all, i.e. the validity rule)
+    record: str | None = None  # write every candidate (image rows + lift label) as a dataset in this folder
     out: str = "outputs/grasp_selection"  # folder for grasp_selection.json
     candidate_noise: dict = field(default_factory=dict)  # GraspPerturbation fields for candidates 1..k-1
     first_choice_noise: dict | None = (
@@ -87,6 +92,16 @@ def run(cfg: SelectConfig) -> dict:
             raise ValueError("select_grasps: give dataset=DIR or objects=[...] (and/or unknown=[...])")
         splits = {s: list(v) for s, v in (("known", cfg.objects), ("unknown", cfg.unknown)) if v}
         scales = {o: float(cfg.scale) for v in splits.values() for o in v}
+    if cfg.splits is not None:
+        absent = sorted(set(cfg.splits) - set(splits))
+        if absent:
+            raise ValueError(f"select_grasps: splits={list(cfg.splits)} but {absent} not among {sorted(splits)}")
+        splits = {s: v for s, v in splits.items() if s in cfg.splits}
+    recorder = None
+    if cfg.record:
+        from maniskill_tactile.collect.candidates import CandidateRecorder
+
+        recorder = CandidateRecorder(cfg.record)
     predictor = GraspStabilityPredictor.from_checkpoint(cfg.checkpoint, device=cfg.device)
     env_kwargs = OmegaConf.to_container(OmegaConf.create(cfg.env)) if cfg.env else {}
 
@@ -118,7 +133,11 @@ def run(cfg: SelectConfig) -> dict:
         config=EpisodeConfig(**cfg.episode),
         progress=cfg.progress,
         margin=cfg.margin,
+        skip_reasons=cfg.skip_reasons,
+        on_result=recorder,
     )
+    if recorder is not None:
+        log.info("recorded %d candidates -> %s", len(recorder.rows), recorder.close())
     result.update(
         checkpoint=str(cfg.checkpoint),
         modalities=predictor.modalities,
@@ -132,9 +151,14 @@ def run(cfg: SelectConfig) -> dict:
 
 
 def summary(result: dict) -> str:
+    from maniskill_tactile.keys import REJECT_REASONS
+
+    skip = result.get("skip_reasons", REJECT_REASONS)
+    also = ", ".join(r for r in REJECT_REASONS if r not in skip) or "none"
     lines = [
-        f"grasp selection, k={result['k']}, margin={result.get('margin', 0.0)}: lift success of the planner's "
-        "first choice vs. the predictor's pick (random = mean over the K candidates, oracle = best of the K)"
+        f"grasp selection, k={result['k']}, margin={result.get('margin', 0.0)}, rejected it may choose: {also}: "
+        "lift success of the planner's first choice vs. the predictor's pick (random = mean over the K candidates, "
+        "oracle = best of the K)"
     ]
     for split, v in result["splits"].items():
         gain = 100 * (v["predictor_success"] - v["planner_success"])

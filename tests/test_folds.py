@@ -76,3 +76,19 @@ def test_budget_seeded_all_and_too_large():
     assert np.array_equal(budget_indices(objs, labels, None), np.arange(len(objs)))
     with pytest.raises(ValueError, match="n=10000"):
         budget_indices(objs, labels, 10000)
+
+
+def test_grouped_folds_keep_each_group_in_one_part():
+    objs, labels = _data()
+    groups = np.arange(len(objs)) // 6  # six consecutive rows = one episode's candidates
+    folds = fold_splits(objs, labels, n_folds=3, test_fraction=0.2, seed=1, groups=groups)
+    n_groups = groups.max() + 1
+    tests = []
+    for train, test in folds:
+        assert not set(groups[train]) & set(groups[test])  # no episode on both sides
+        assert set(train) | set(test) == set(range(len(objs)))
+        assert len(set(groups[test])) in (n_groups // 5, n_groups // 5 + 1)  # exact 80/20 in groups
+        tests.append(set(test))
+    assert not (tests[0] & tests[1] or tests[0] & tests[2] or tests[1] & tests[2])
+    with pytest.raises(ValueError, match="groups"):
+        fold_splits(objs, labels, groups=groups[:-1])

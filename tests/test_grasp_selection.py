@@ -9,6 +9,7 @@ import torch
 
 import maniskill_tactile  # noqa: F401
 from maniskill_tactile import keys
+from maniskill_tactile.collect.candidates import CandidateRecorder
 from maniskill_tactile.grasp.episode import (
     episode_sample,
     execute_grasp,
@@ -20,7 +21,10 @@ from maniskill_tactile.grasp.episode import (
 )
 from maniskill_tactile.grasp.planner import AnalyticPlanner, Grasp, GraspPerturbation
 from maniskill_tactile.grasp.selection import (
+    SelectionResult,
+    _valid,
     candidate_grasps,
+    check_skip_reasons,
     choose,
     evaluate_selection,
     margin_sweep,
@@ -79,6 +83,71 @@ def test_margin_sweep_replays_the_rule_on_recorded_episodes():
     result = {"splits": {"known": {"per_object": {"a": {"episodes_detail": ep}}}}}
     sweep = margin_sweep(result, margins=(0.0, 0.1, 0.2))["known"]
     assert sweep == {0.0: 0.5, 0.1: 1.0, 0.2: 0.5}
+
+
+def test_skip_reasons_decide_which_rejected_candidates_may_be_chosen():
+    reasons = [["", "one_finger", "missed"], ["missed", "disturbed", "missed"]]
+    np.testing.assert_array_equal(_valid(reasons), [[True, False, False], [False, False, False]])
+    sel = _valid(reasons, check_skip_reasons(["missed"]))
+    np.testing.assert_array_equal(sel, [[True, True, False], [False, True, False]])
+    prob = np.array([[0.2, 0.9, 0.95], [0.1, 0.3, 0.9]])
+    assert choose(prob, sel)[1].tolist() == [1, 1]  # the one-finger / disturbed grasp, never the missed one
+    assert choose(prob, _valid(reasons))[1].tolist() == [0, 2]  # the validity rule: all rejected -> raw argmax
+    assert check_skip_reasons(None) == keys.REJECT_REASONS
+    with pytest.raises(ValueError, match="skip_reasons.*'slipped'"):
+        check_skip_reasons(["missed", "slipped"])
+    # the sweep replays the rule the result was made with
+    ep = [{"probability": [0.2, 0.9], "label": [0, 1], "valid": [True, False], "reason": ["", "one_finger"]}]
+    result = {"splits": {"known": {"per_object": {"a": {"episodes_detail": ep}}}}}
+    assert margin_sweep(result, margins=(0.0,))["known"] == {0.0: 0.0}
+    assert margin_sweep({**result, "skip_reasons": ["missed"]}, margins=(0.0,))["known"] == {0.0: 1.0}
+
+
+def _recorded(seeds, k, b, label, reasons):
+    """A SelectionResult as select_grasps(record=True) returns it: candidate j's rows carry j in their grasp."""
+    samples = [
+        {
+            keys.GRASP: np.stack([np.full(6, 10.0 * i + j, np.float32) for i in range(b)]),
+            keys.TACTILE_LEFT_RGB: np.full((b, 4, 3, 3), j, np.uint8),
+            keys.SCALE: np.full(b, 0.7, np.float32),
+            keys.OBJECT_ID: np.array(["obj"] * b),
+            keys.SEED: np.array(seeds, np.int64),
+            keys.LABEL: label[:, j].astype(np.uint8),
+        }
+        for j in range(k)
+    ]
+    z = np.zeros((b, k))
+    return SelectionResult(seeds=list(seeds), object_id=["obj"] * b, candidates=np.zeros((b, k, 6)), probability=z,
+                           score=z, reject_reason=reasons, chosen=np.zeros(b, int), label=label, samples=samples)
+
+
+def test_candidate_recorder_writes_every_candidate_as_a_dataset(tmp_path):
+    import h5py
+
+    from lightning_module.data import read_index
+
+    label = np.array([[1, 0, 1], [0, 0, 1], [1, 1, 1]], bool)
+    reasons = [["", "missed", ""], ["one_finger", "", ""], ["", "", ""]]
+    rec = CandidateRecorder(tmp_path / "cand")
+    rec("known", "obj", _recorded([5, 6, 6], 3, 3, label, reasons), n=2)  # sub-scene 2 is padding: dropped
+    rec("unknown", "obj", _recorded([7, 8, 8], 3, 3, label, reasons), n=1)
+    rec.close()
+    idx = read_index(tmp_path / "cand")
+    assert len(idx) == 9 and idx["sample_id"].tolist() == list(range(9))
+    assert idx["candidate"].tolist() == [0, 1, 2] * 3
+    assert idx["seed"].tolist() == [5, 5, 5, 6, 6, 6, 7, 7, 7]
+    assert idx["split"].tolist() == ["known"] * 6 + ["unknown"] * 3
+    assert idx["label"].tolist() == [1, 0, 1, 0, 0, 1, 1, 0, 1]
+    assert idx["reason"].fillna("").tolist() == ["", "missed", "", "one_finger", "", "", "", "missed", ""]
+    for r in idx.itertuples():  # each index row points at its own episode and candidate
+        with h5py.File(tmp_path / "cand" / r.shard) as f:
+            i, j = divmod(int(f[keys.GRASP][r.row][0]), 10)
+            assert (i, j) == ([5, 6].index(r.seed) if r.seed < 7 else 0, r.candidate)
+            assert f[keys.LABEL][r.row] == r.label and f[keys.TACTILE_LEFT_RGB][r.row].max() == r.candidate
+    with pytest.raises(FileExistsError, match="already holds a dataset"):
+        CandidateRecorder(tmp_path / "cand")
+    with pytest.raises(ValueError, match="record=True"):
+        CandidateRecorder(tmp_path / "other")("known", "obj", SelectionResult([], [], *[np.zeros(1)] * 3, [], *[np.zeros(1)] * 2), 1)
 
 
 def test_margin_keeps_the_first_choice_unless_a_candidate_clearly_beats_it():
@@ -160,6 +229,18 @@ def test_selection_lifts_the_predictors_argmax(light):
     assert r.predictor_label[0] == r.label[0, r.chosen[0]] and r.planner_label[0] == r.label[0, 0]
     assert r.filter_label[0] == r.label[0, int(np.argmax(valid))]
     assert r.oracle_label[0] == r.label[0].any() and r.random_success[0] == r.label[0].mean()
+    assert r.samples is None  # rows are kept only with record=True
+
+
+@pytest.mark.sim
+def test_recorded_candidates_are_their_own_captures_and_lifts(light):
+    r = select_grasps(light, YawPredictor(), AnalyticPlanner(), [11], k=3, perturbation=CANDIDATES, record=True,
+                      skip_reasons=["missed"])  # fmt: skip
+    assert len(r.samples) == 3 and r.skip_reasons == ("missed",)
+    for j, s in enumerate(r.samples):
+        assert keys.LABEL in s and s[keys.LABEL].tolist() == r.label[:, j].astype(np.uint8).tolist()
+        np.testing.assert_allclose(s[keys.GRASP][:, :4], r.candidates[:, j, :4], atol=1e-6)
+    np.testing.assert_array_equal(r.selectable, [[x != "missed" for x in r.reject_reason[0]]])
 
 
 @pytest.mark.sim

@@ -187,3 +187,57 @@ def test_mismatched_modality_lists_raise(tiny, tmp_path):
     cfg = _cfg(_tiny_overrides(tiny, tmp_path, "modality=vision", "model.modalities=[depth]"))
     with pytest.raises(ValueError, match="data.modalities"):
         train(cfg)
+
+
+def test_group_batches_hold_whole_groups_and_reshuffle():
+    from lightning_module.data import GroupBatchSampler
+
+    groups = np.repeat([30, 10, 20, 50, 40], [3, 3, 2, 3, 3])
+    s = GroupBatchSampler(groups, batch_size=7, seed=1)
+    n = len(s)
+    first, second = list(s), list(s)
+    assert len(first) == n
+    for batches in (first, second):
+        flat = [i for b in batches for i in b]
+        assert sorted(flat) == list(range(len(groups)))  # every row once per epoch
+        for b in batches:
+            assert len(b) <= 7 and all(set(np.flatnonzero(groups == groups[i])) <= set(b) for i in b)
+    assert first != second  # groups reshuffled between epochs
+
+
+def test_pairwise_rank_loss_orders_held_above_failed_within_a_group_only():
+    from lightning_module.module import pairwise_rank_loss
+
+    label = torch.tensor([1.0, 0.0, 1.0, 0.0])
+    group = torch.tensor([7, 7, 8, 9])  # one pair: (0, 1); rows 2 and 3 are in different groups
+    right = pairwise_rank_loss(torch.tensor([2.0, -2.0, -5.0, 5.0]), label, group)
+    wrong = pairwise_rank_loss(torch.tensor([-2.0, 2.0, 5.0, -5.0]), label, group)
+    torch.testing.assert_close(right, torch.nn.functional.softplus(torch.tensor(-4.0)))
+    torch.testing.assert_close(wrong, torch.nn.functional.softplus(torch.tensor(4.0)))
+    logits = torch.zeros(4, requires_grad=True)
+    none = pairwise_rank_loss(logits, label, torch.arange(4))
+    none.backward()
+    assert none.item() == 0.0 and logits.grad is not None
+
+
+def test_candidate_datasets_split_by_episode(tiny, tmp_path):
+    import shutil
+
+    root = tmp_path / "cand"
+    shutil.copytree(tiny, root)
+    index = read_index(root)
+    index["seed"] = index["sample_id"] // 4  # pretend each 4 rows are one episode's candidates
+    index["candidate"] = index["sample_id"] % 4
+    index.to_csv(root / "index.csv", index=False)
+    dm = GraspDataModule(root, ["touch_left"], batch_size=8, group_batches=True)
+    dm.setup()
+    train_g, test_g = set(dm.train_set.index["seed"]), set(dm.test_set.index["seed"])
+    assert train_g and test_g and not train_g & test_g
+    batch = next(iter(dm.train_dataloader()))
+    assert "group" in batch and len(batch["group"]) <= 8
+    assert all((batch["group"] == g).sum() == (dm.train_set.index["seed"] == int(g)).sum() for g in batch["group"])
+    # the ranking term trains end to end from the config (fast_dev_run: one step)
+    m = train(_cfg(_tiny_overrides(root, tmp_path / "run", "modality=touch_left", "data.group_batches=true",
+                                   "model.rank_weight=1.0")))
+    hp = torch.load(m["checkpoint"], map_location="cpu", weights_only=False)["hyper_parameters"]
+    assert hp["rank_weight"] == 1.0

@@ -11,3 +11,4 @@ batch_size: 32
 num_workers: 4
 norm_samples: 256
 pin_memory: false
+group_batches: false # true: training batches of whole episodes (grasp-selection candidates), for model.rank_weight

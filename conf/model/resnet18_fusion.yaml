@@ -8,6 +8,7 @@ lr: 5.0e-4
 weight_decay: 0.0
 hidden_dim: 256
 dropout: 0.0
+rank_weight: 0.0        # > 0: add a pairwise ranking loss within episodes (needs data.group_batches=true)
 pretrained: null        # path to a local torchvision resnet18 state_dict; nothing is downloaded
 augment:                # off, as in the paper
   hflip: 0.0

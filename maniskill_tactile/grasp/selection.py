@@ -92,12 +92,13 @@ def candidate_grasps(first: Grasp, k: int, perturbation: GraspPerturbation, seed
 
 
 def choose(prob: np.ndarray, valid: np.ndarray, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """[B,K] probabilities and validity -> ([B,K] score, [B] chosen index).
+    """[B,K] probabilities and selectability -> ([B,K] score, [B] chosen index).
 
-    A rejected candidate scores -inf (it would not be lifted); where every candidate of a sub-scene is rejected
-    the raw probabilities rank them. The choice is the argmax of the score, except that a valid first choice
-    (index 0) is kept unless another candidate beats its probability by more than `margin` (0 = plain argmax).
-    Ties go to the lower index, i.e. towards the planner's first choice.
+    A candidate that is not selectable (`valid` False: by default, any the validity rule rejects) scores -inf (it
+    would not be lifted); where no candidate of a sub-scene is selectable the raw probabilities rank them. The
+    choice is the argmax of the score, except that a selectable first choice (index 0) is kept unless another
+    candidate beats its probability by more than `margin` (0 = plain argmax). Ties go to the lower index, i.e.
+    towards the planner's first choice.
     """
     score = np.where(valid | ~valid.any(1, keepdims=True), prob, -np.inf)
     best = score.argmax(1)
@@ -106,9 +107,19 @@ def choose(prob: np.ndarray, valid: np.ndarray, margin: float = 0.0) -> tuple[np
 
 
 # ------------------------------------------------------------------------------------------------ selection
-def _valid(reasons: list[list[str]]) -> np.ndarray:
-    """[B][K] reject reasons -> [B,K] bool, True where the candidate was kept ("")."""
-    return np.array([[r == "" for r in row] for row in reasons], dtype=bool)
+def _valid(reasons: list[list[str]], skip: Sequence[str] = keys.REJECT_REASONS) -> np.ndarray:
+    """[B][K] reject reasons -> [B,K] bool, True where the candidate was kept ("") or its reason is not in `skip`."""
+    return np.array([[r == "" or r not in skip for r in row] for row in reasons], dtype=bool)
+
+
+def check_skip_reasons(skip: Sequence[str] | None) -> tuple[str, ...]:
+    """None -> every reject reason (the validity rule decides what may be lifted); else checked against keys."""
+    if skip is None:
+        return keys.REJECT_REASONS
+    bad = [r for r in skip if r not in keys.REJECT_REASONS]
+    if bad:
+        raise ValueError(f"skip_reasons: unknown reject reasons {bad}; expected a subset of {list(keys.REJECT_REASONS)}")
+    return tuple(skip)
 
 
 @dataclass
@@ -124,6 +135,8 @@ class SelectionResult:
     chosen: np.ndarray  # [B] int, `choose` of the score
     label: np.ndarray  # [B,K] bool, lift outcome of every candidate
     timings: dict[str, float] = field(default_factory=dict)
+    skip_reasons: tuple[str, ...] = keys.REJECT_REASONS  # reject reasons whose candidates are never chosen
+    samples: list[dict] | None = None  # with record=True: [K] dataset rows ([B, ...] arrays), lift label set
 
     def _at(self, idx: np.ndarray) -> np.ndarray:
         return self.label[np.arange(len(idx)), idx]
@@ -132,6 +145,11 @@ class SelectionResult:
     def valid(self) -> np.ndarray:
         """[B,K] bool, the candidates the validity rule keeps."""
         return _valid(self.reject_reason)
+
+    @property
+    def selectable(self) -> np.ndarray:
+        """[B,K] bool, the candidates the predictor may choose (valid, or rejected for a reason not skipped)."""
+        return _valid(self.reject_reason, self.skip_reasons)
 
     @property
     def predictor_label(self) -> np.ndarray:
@@ -169,6 +187,8 @@ def select_grasps(
     config: EpisodeConfig | None = None,
     planner_perturbation: GraspPerturbation | None = None,
     margin: float = 0.0,
+    skip_reasons: Sequence[str] | None = None,
+    record: bool = False,
 ) -> SelectionResult:
     """Score K candidates per sub-scene with `predictor` and lift every one; `chosen` = `choose(..., margin)`.
 
@@ -177,8 +197,12 @@ def select_grasps(
     planner, planner_perturbation)` does, so the first choice's lift is the same attempt as in a collected dataset.
     Each candidate is lifted straight after its capture (the same as restoring and re-executing it: restores are
     exact), which costs K lifts instead of K captures plus up to 3 executions and lifts for the compared arms.
+    `skip_reasons` (default: every reject reason) are the reasons whose candidates are never chosen; a predictor
+    trained on every candidate (`record=True` data) can also rank the ones the dataset's validity rule rejects.
+    `record=True` keeps each candidate's dataset row, with its lift label, in `samples`.
     """
     cfg = config or EpisodeConfig()
+    skip = check_skip_reasons(skip_reasons)
     perturbation = perturbation or GraspPerturbation()
     timings = {"reset": 0.0, "plan": 0.0, "score": 0.0, "predict": 0.0, "lift": 0.0}
     t = time.perf_counter()
@@ -190,7 +214,7 @@ def select_grasps(
     cands = candidate_grasps(first, k, perturbation, seeds)
     timings["plan"] = time.perf_counter() - t
 
-    probs, reasons, labels = [], [], []
+    probs, reasons, labels, samples = [], [], [], []
     for cand in cands:
         t = time.perf_counter()
         restore_episode_state(env, snap)
@@ -205,9 +229,11 @@ def select_grasps(
         t = time.perf_counter()
         labels.append(lift_and_label(env, ex, cfg).cpu().numpy().astype(bool))
         timings["lift"] += time.perf_counter() - t
+        if record:
+            samples.append({**batch, keys.LABEL: labels[-1].astype(np.uint8)})  # as episode_sample writes it
     prob = np.stack(probs, axis=1)  # [B,K]
     reason = [list(r) for r in zip(*reasons, strict=True)]  # [B][K]
-    score, chosen = choose(prob, _valid(reason).reshape(prob.shape), margin)
+    score, chosen = choose(prob, _valid(reason, skip).reshape(prob.shape), margin)
     base = env.unwrapped
     return SelectionResult(
         seeds=[int(s) for s in seeds],
@@ -219,6 +245,8 @@ def select_grasps(
         chosen=chosen,
         label=np.stack(labels, axis=1),
         timings=timings,
+        skip_reasons=skip,
+        samples=samples if record else None,
     )
 
 
@@ -253,13 +281,17 @@ def evaluate_selection(
     config: EpisodeConfig | None = None,
     progress: bool = True,
     margin: float = 0.0,
+    skip_reasons: Sequence[str] | None = None,
+    on_result: Callable[[str, str, SelectionResult, int], None] | None = None,
 ) -> dict:
     """Success of the planner's first choice vs. the predictor's pick over `episodes_per_object` seeded episodes.
 
     `object_ids`: a list (all "known") or {split: [ids]} (e.g. {"known": [...], "unknown": [...]}).
     `env_factory(object_id)` builds the env for one object (its `num_envs` sub-scenes run episodes in parallel;
     the caller closes nothing: envs are closed here). Episode seeds are `derive_seed(seed, "grasp_selection",
-    object, 0, episode)`, disjoint from the collection's seeds. Returns the `grasp_selection.json` dict.
+    object, 0, episode)`, disjoint from the collection's seeds. `on_result(split, object_id, result, n)` (e.g. a
+    `CandidateRecorder`) gets every batch's `SelectionResult`, recorded (`samples` set), of which the first `n`
+    sub-scenes are real episodes. Returns the `grasp_selection.json` dict.
     """
     from tqdm import tqdm
 
@@ -275,6 +307,7 @@ def evaluate_selection(
         "seed": int(seed),
         "episodes_per_object": int(episodes_per_object),
         "margin": float(margin),
+        "skip_reasons": list(check_skip_reasons(skip_reasons)),
     }
     env = None
     try:
@@ -285,9 +318,10 @@ def evaluate_selection(
                 old, env = env, env_factory(oid)
                 if old is not None:
                     old.close()
+                record = None if on_result is None else (lambda r, n, s=split, o=oid: on_result(s, o, r, n))
                 rows, details = _evaluate_object(
                     env, predictor, planner, oid, episodes_per_object, k, seed, perturbation, config,
-                    planner_perturbation, margin, bar,
+                    planner_perturbation, margin, bar, skip_reasons, record,
                 )  # fmt: skip
                 per_object[oid] = {**_rates(rows), "episodes_detail": details}
                 split_rows += rows
@@ -301,7 +335,8 @@ def evaluate_selection(
 
 
 def _evaluate_object(
-    env, predictor, planner, oid, episodes, k, seed, perturbation, config, planner_perturbation, margin, bar
+    env, predictor, planner, oid, episodes, k, seed, perturbation, config, planner_perturbation, margin, bar,
+    skip_reasons=None, record=None,
 ) -> tuple[list[tuple[float, ...]], list[dict]]:
     """The RATES rows and per-episode details of one object's `episodes` selection episodes."""
     from maniskill_tactile.collect.seeds import derive_seed
@@ -313,7 +348,10 @@ def _evaluate_object(
         part = seeds[i : i + b]
         n = len(part)
         part = part + part[-1:] * (b - n)  # a batched env runs b episodes: pad, drop the padding
-        r = select_grasps(env, predictor, planner, part, k, perturbation, config, planner_perturbation, margin)
+        r = select_grasps(env, predictor, planner, part, k, perturbation, config, planner_perturbation, margin,
+                          skip_reasons, record=record is not None)  # fmt: skip
+        if record is not None:
+            record(r, n)
         cols = (r.planner_label, r.predictor_label, r.filter_label, r.random_success, r.oracle_label, r.chosen == 0)
         rows += [tuple(float(c[j]) for c in cols) for j in range(n)]
         details += [
@@ -322,6 +360,7 @@ def _evaluate_object(
                 "probability": [round(float(x), 4) for x in r.probability[j]],
                 "label": [int(x) for x in r.label[j]],
                 "valid": r.valid[j].tolist(),
+                "reason": list(r.reject_reason[j]),
                 "chosen": int(r.chosen[j]),
             }
             for j in range(n)
@@ -342,7 +381,8 @@ def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 
         if not eps:
             continue
         prob = np.array([e["probability"] for e in eps], dtype=float)
-        valid = np.array([e["valid"] for e in eps], dtype=bool)
+        skip = check_skip_reasons(result.get("skip_reasons"))
+        valid = np.array([_valid([e["reason"]], skip)[0] if "reason" in e else e["valid"] for e in eps], dtype=bool)
         label = np.array([e["label"] for e in eps], dtype=float)
         rows = np.arange(len(eps))
         out[split] = {float(m): float(label[rows, choose(prob, valid, m)[1]].mean()) for m in margins}
