@@ -52,3 +52,30 @@ def flatten(d: dict, prefix: str = "") -> dict:
         else:
             out[key] = v
     return out
+
+
+def held_out_selection(prob, index, skip_reasons=("missed",), margin: float = 0.0) -> dict | None:
+    """Grasp selection replayed on held-out episodes of a candidate dataset (``select_grasps record=``).
+
+    ``index`` rows (columns seed, candidate, label, reason) aligned with ``prob``. Every candidate was lifted when
+    it was recorded, so the choice `choose` would make can be scored without simulating again. Only episodes
+    whose K candidates are all present count (the grouped folds keep them whole). Returns {episodes,
+    planner_success (candidate 0), predictor_success, oracle_success} or None for a dataset without candidates.
+    """
+    from maniskill_tactile.grasp.selection import _valid, check_skip_reasons, choose
+
+    if "candidate" not in index.columns:
+        return None
+    reason = index["reason"].fillna("").astype(str) if "reason" in index.columns else ""
+    df = index.assign(prob=np.asarray(prob, dtype=np.float64), reason=reason)
+    k = int(df["candidate"].max()) + 1
+    eps = [g.sort_values("candidate") for _, g in df.groupby("seed") if len(g) == k]
+    if not eps:
+        return {"episodes": 0, "planner_success": None, "predictor_success": None, "oracle_success": None}
+    prob_ = np.stack([g["prob"].to_numpy() for g in eps])
+    label = np.stack([g["label"].to_numpy().astype(bool) for g in eps])
+    selectable = _valid([g["reason"].tolist() for g in eps], check_skip_reasons(list(skip_reasons)))
+    chosen = choose(prob_, selectable, margin)[1]
+    return {"episodes": len(eps), "planner_success": float(label[:, 0].mean()),
+            "predictor_success": float(label[np.arange(len(eps)), chosen].mean()),
+            "oracle_success": float(label.any(1).mean())}

@@ -244,19 +244,24 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                   "candidates could reach) come from the same episodes.\n\n"
                   "*Also chooses* names the rejected candidates the predictor may pick (\"–\": only those the validity "
                   "rule keeps, as in the dataset; a predictor trained on recorded candidates can rank the others).\n\n"
+                  "*Gain 95 % CI*: bootstrap over the episodes, paired (the episodes of one object are not independent "
+                  "draws, so it is an interval for these objects).\n\n"
                   "| run | objects | K | margin | also chooses | episodes | planner's first choice | predictor's choice "
-                  "| gain (pp) | first valid | random | oracle |\n"
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+                  "| gain (pp) | gain 95 % CI | first valid | random | oracle |\n"
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
         results = [(p, json.loads(p.read_text())) for p in selection]
+        from maniskill_tactile.grasp.selection import gain_interval, margin_sweep  # noqa: PLC0415 - only with selection results
+
         for p, s in results:
+            interval = gain_interval(s)
             skip = s.get("skip_reasons", REJECT_REASONS)
             also = ", ".join(r for r in REJECT_REASONS if r not in skip) or "–"
             for split, v in s["splits"].items():
+                ci = "{:+.1f} to {:+.1f}".format(*(100 * x for x in interval[split])) if split in interval else "–"
                 extra = " | ".join(_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))
                 md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {also} | {v['episodes']} | "
                           f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
-                          f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {extra} |\n")
-        from maniskill_tactile.grasp.selection import margin_sweep  # noqa: PLC0415 - only with selection results
+                          f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {ci} | {extra} |\n")
 
         sweeps = [(p, margin_sweep(s)) for p, s in results]
         sweeps = [(p, sw) for p, sw in sweeps if sw]

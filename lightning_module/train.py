@@ -24,7 +24,7 @@ from pytorch_lightning.callbacks import ModelCheckpoint
 from pytorch_lightning.loggers import CSVLogger
 
 from .data import GraspDataModule
-from .metrics import binary_metrics, flatten, per_object
+from .metrics import binary_metrics, flatten, held_out_selection, per_object
 from .module import GraspStabilityModule
 
 log = logging.getLogger(__name__)
@@ -87,6 +87,8 @@ def train(cfg: DictConfig) -> dict:
                              logger=False, enable_checkpointing=False)
     test_pred = predict(trainer, module, dm.test_dataloader()).assign(split="known")
     test, confusion, test_objects = evaluate(test_pred)
+    rows = dm.test_set.index.set_index("sample_id").loc[test_pred["sample_id"]].reset_index()
+    held_out = held_out_selection(test_pred["prob"], rows)  # None unless a candidate dataset
     unknown, preds = None, [test_pred]
     if dm.unknown_set is not None:
         unk_pred = predict(trainer, module, dm.unknown_dataloader()).assign(split="unknown")
@@ -99,6 +101,7 @@ def train(cfg: DictConfig) -> dict:
         "seed": int(cfg.seed), "split_seed": dm.split_seed, "image_size": module.hparams.image_size,
         "epochs": epochs, "n_train": len(dm.train_set),
         "test": test, "per_object": test_objects, "unknown": unknown, "confusion": confusion,
+        **({"held_out_selection": held_out} if held_out is not None else {}),
         "checkpoint": str(ckpt_path), "dataset": str(dm.root), "wall_s": round(time.time() - t0, 1),
     }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))

@@ -27,6 +27,7 @@ from maniskill_tactile.grasp.selection import (
     check_skip_reasons,
     choose,
     evaluate_selection,
+    gain_interval,
     margin_sweep,
     restore_episode_state,
     save_episode_state,
@@ -148,6 +149,18 @@ def test_candidate_recorder_writes_every_candidate_as_a_dataset(tmp_path):
         CandidateRecorder(tmp_path / "cand")
     with pytest.raises(ValueError, match="record=True"):
         CandidateRecorder(tmp_path / "other")("known", "obj", SelectionResult([], [], *[np.zeros(1)] * 3, [], *[np.zeros(1)] * 2), 1)
+
+
+def test_gain_interval_brackets_the_paired_gain():
+    # 100 episodes: the pick holds where the first choice failed in 40, the reverse in 10, equal in 50 -> +0.3;
+    # per-episode differences have sd sqrt(0.5 - 0.09) = 0.64, so the interval is about 0.3 +- 1.96 * 0.064
+    eps = [{"label": [0, 1], "chosen": 1}] * 40 + [{"label": [1, 0], "chosen": 1}] * 10
+    eps += [{"label": [1, 1], "chosen": 1}] * 50
+    result = {"splits": {"known": {"per_object": {"a": {"episodes_detail": eps}}}, "unknown": {"per_object": {}}}}
+    (lo, hi), = gain_interval(result).values()  # no details for "unknown": no interval
+    half = 1.96 * np.sqrt(0.41 / 100)
+    assert abs(lo - (0.3 - half)) < 0.03 and abs(hi - (0.3 + half)) < 0.03
+    assert gain_interval(result) == gain_interval(result)  # seeded
 
 
 def test_margin_keeps_the_first_choice_unless_a_candidate_clearly_beats_it():

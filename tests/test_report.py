@@ -79,17 +79,18 @@ def test_grasp_selection_table(ablation, tmp_path):
         "known": {"episodes": 30, "planner_success": 0.5, "predictor_success": 0.8}}}))
     text = report.write_report([ablation], tmp_path / "r").read_text()
     # files without the newer columns (margin, first valid, random, oracle) still render, with dashes
-    assert "| selection_noisy_planner | known | 8 | 0.0 | – | 30 | 50.0 | 80.0 | +30.0 | – | – | – |" in text
+    assert "| selection_noisy_planner | known | 8 | 0.0 | – | 30 | 50.0 | 80.0 | +30.0 | – | – | – | – |" in text
     (sel / "grasp_selection.json").write_text(json.dumps({"k": 4, "margin": 0.1, "skip_reasons": ["missed"], "splits": {
         "unknown": {"episodes": 10, "planner_success": 0.4, "predictor_success": 0.5, "filter_success": 0.45,
                     "random_success": 0.3, "oracle_success": 0.9}}}))
     text = report.write_report([ablation], tmp_path / "r").read_text()
     also = "one_finger, no_tactile_signal, disturbed, unstable"  # the reasons it may choose: all but "missed"
-    assert f"| selection_noisy_planner | unknown | 4 | 0.1 | {also} | 10 | 40.0 | 50.0 | +10.0 | 45.0 | 30.0 | 90.0 |" in text
+    assert f"| selection_noisy_planner | unknown | 4 | 0.1 | {also} | 10 | 40.0 | 50.0 | +10.0 | – | 45.0 | 30.0 | 90.0 |" in text
     assert "margin 0.05" not in text  # no per-episode details: no sensitivity table
-    detail = {"probability": [0.4, 0.9], "label": [0, 1], "valid": [True, True]}
+    detail = {"probability": [0.4, 0.9], "label": [0, 1], "valid": [True, True], "chosen": 1}
     (sel / "grasp_selection.json").write_text(json.dumps({"k": 2, "splits": {"known": {
         "episodes": 1, "planner_success": 0.0, "predictor_success": 1.0,
         "per_object": {"a": {"episodes_detail": [detail]}}}}}))
     text = report.write_report([ablation], tmp_path / "r").read_text()
     assert "| selection_noisy_planner | known | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 |" in text  # +0.5 beats all margins
+    assert "| +100.0 | +100.0 to +100.0 |" in text  # one episode, chosen held, first failed: the interval is a point

@@ -12,6 +12,7 @@ from hydra import compose, initialize_config_dir
 from lightning_module.data import GraspDataModule, read_index
 from lightning_module.fake_data import make_fake_dataset
 from lightning_module.train import train
+from maniskill_tactile import keys
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 MODALITY_SETS = {
@@ -241,3 +242,24 @@ def test_candidate_datasets_split_by_episode(tiny, tmp_path):
                                    "model.rank_weight=1.0")))
     hp = torch.load(m["checkpoint"], map_location="cpu", weights_only=False)["hyper_parameters"]
     assert hp["rank_weight"] == 1.0
+    # fast_dev_run predicts one test batch: at least its first, complete episode is replayed
+    assert 1 <= m["held_out_selection"]["episodes"] <= len(test_g)
+
+
+def test_held_out_selection_replays_the_choice_on_recorded_episodes():
+    import pandas as pd
+
+    from lightning_module.metrics import held_out_selection
+
+    index = pd.DataFrame({
+        "seed": [1, 1, 1, 2, 2, 2, 3, 3],  # episode 3 is incomplete: not counted
+        "candidate": [0, 1, 2, 0, 1, 2, 0, 1],
+        "label": [0, 1, 1, 1, 0, 0, 1, 1],
+        "reason": ["", "one_finger", "missed", None, "", "", "", ""],
+    })
+    prob = [0.2, 0.6, 0.9, 0.5, 0.4, 0.3, 0.1, 0.1]
+    m = held_out_selection(prob, index)
+    # ep 1: the missed 0.9 is skipped, the one-finger 0.6 is chosen and held; ep 2: the first choice holds
+    assert m == {"episodes": 2, "planner_success": 0.5, "predictor_success": 1.0, "oracle_success": 1.0}
+    assert held_out_selection(prob, index, skip_reasons=keys.REJECT_REASONS)["predictor_success"] == 0.5
+    assert held_out_selection(prob, index.drop(columns="candidate")) is None

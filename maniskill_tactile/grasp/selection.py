@@ -387,3 +387,21 @@ def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 
         rows = np.arange(len(eps))
         out[split] = {float(m): float(label[rows, choose(prob, valid, m)[1]].mean()) for m in margins}
     return out
+
+
+def gain_interval(result: dict, n_boot: int = 2000, seed: int = 0) -> dict[str, tuple[float, float]]:
+    """{split: (low, high)} 95 % bootstrap interval of the predictor's gain over the first choice, in success share.
+
+    Resamples episodes (paired: both arms of an episode move together) from the per-episode details. Episodes of
+    one object are not independent draws of the task, so read it as the interval for these objects."""
+    out: dict[str, tuple[float, float]] = {}
+    rng = np.random.default_rng(seed)
+    for split, v in result["splits"].items():
+        eps = [e for o in v.get("per_object", {}).values() for e in o.get("episodes_detail", []) if "chosen" in e]
+        if not eps:
+            continue
+        diff = np.array([e["label"][e["chosen"]] - e["label"][0] for e in eps], dtype=float)
+        boots = diff[rng.integers(0, len(diff), (n_boot, len(diff)))].mean(1)
+        lo, hi = np.percentile(boots, [2.5, 97.5])
+        out[split] = (float(lo), float(hi))
+    return out
