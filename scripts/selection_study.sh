@@ -8,8 +8,8 @@
 #      missed one) on the same test episodes (seed 0, noisy first choice);
 #   4. the report (the new selection tables land beside the demo's).
 # Usage: scripts/selection_study.sh [--smoke] [--demo DIR]
-#   default  ~45 min measured on this 2-core CPU (20 episodes per object for recording and for the test)
-#   --smoke  a few minutes on runs/demo-smoke (what CI would run)
+#   default  ~1 h on this 2-core CPU, estimated from its parts: record 13 min, train ~25 min, test ~17 min
+#   --smoke  a few minutes on runs/demo-smoke (CI runs it after the smoke demo)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SMOKE=0
@@ -18,7 +18,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --smoke) SMOKE=1 ;;
     --demo) DEMO=$2; shift ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
     *) echo "selection_study.sh: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
   shift
