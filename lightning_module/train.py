@@ -74,6 +74,9 @@ def train(cfg: DictConfig) -> dict:
     ckpt = ModelCheckpoint(dirpath=ckpt_dir, filename="model", monitor=None, save_top_k=1,
                            save_weights_only=cfg.checkpoint.weights_only, enable_version_counter=False)
     trainer: pl.Trainer = instantiate(cfg.trainer, logger=loggers, callbacks=[ckpt])
+    if dm.group_batches and trainer.world_size > 1:
+        raise ValueError("data.group_batches=true batches whole episodes on one device; it has no distributed "
+                         f"sampler yet (trainer has {trainer.world_size} processes): use one device")
     trainer.fit(module, datamodule=dm)
     epochs = trainer.current_epoch
     ckpt_path = ckpt_dir / "model.ckpt"
