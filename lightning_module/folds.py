@@ -62,7 +62,7 @@ def fold_splits(
         g = np.asarray(groups)
         if g.shape != np.asarray(labels).shape:
             raise ValueError(f"groups must be 1-D like labels, got {g.shape} and {np.asarray(labels).shape}")
-        uniq, first, inv = np.unique(g, return_index=True, return_inverse=True)
+        _, first, inv = np.unique(g, return_index=True, return_inverse=True)
         folds = fold_splits(np.asarray(object_ids)[first], np.asarray(labels)[first], n_folds, test_fraction, seed)
         all_idx = np.arange(len(g))
         return [(all_idx[~np.isin(inv, te)], all_idx[np.isin(inv, te)]) for _, te in folds]

@@ -62,7 +62,7 @@ def held_out_selection(prob, index, skip_reasons=("missed",), margin: float = 0.
     whose K candidates are all present count (the grouped folds keep them whole). Returns {episodes,
     planner_success (candidate 0), predictor_success, oracle_success} or None for a dataset without candidates.
     """
-    from maniskill_tactile.grasp.selection import _valid, check_skip_reasons, choose
+    from maniskill_tactile.grasp.selection import check_skip_reasons, choose, selectable_mask
 
     if "candidate" not in index.columns:
         return None
@@ -74,7 +74,7 @@ def held_out_selection(prob, index, skip_reasons=("missed",), margin: float = 0.
         return {"episodes": 0, "planner_success": None, "predictor_success": None, "oracle_success": None}
     prob_ = np.stack([g["prob"].to_numpy() for g in eps])
     label = np.stack([g["label"].to_numpy().astype(bool) for g in eps])
-    selectable = _valid([g["reason"].tolist() for g in eps], check_skip_reasons(list(skip_reasons)))
+    selectable = selectable_mask([g["reason"].tolist() for g in eps], check_skip_reasons(list(skip_reasons)))
     chosen = choose(prob_, selectable, margin)[1]
     return {"episodes": len(eps), "planner_success": float(label[:, 0].mean()),
             "predictor_success": float(label[np.arange(len(eps)), chosen].mean()),

@@ -22,8 +22,6 @@ from pathlib import Path
 
 import pandas as pd
 
-from maniskill_tactile.keys import REJECT_REASONS
-
 log = logging.getLogger(__name__)
 
 # Chumbley et al., CRV 2022 — Table I (known objects, 10,000 samples) and Table III (unknown objects, average).
@@ -250,12 +248,11 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                   "| gain (pp) | gain 95 % CI | first valid | random | oracle |\n"
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
         results = [(p, json.loads(p.read_text())) for p in selection]
-        from maniskill_tactile.grasp.selection import gain_interval, margin_sweep  # noqa: PLC0415 - only with selection results
+        from maniskill_tactile.grasp.selection import also_chooses, gain_interval, margin_sweep  # noqa: PLC0415 - only with selection results
 
         for p, s in results:
             interval = gain_interval(s)
-            skip = s.get("skip_reasons", REJECT_REASONS)
-            also = ", ".join(r for r in REJECT_REASONS if r not in skip) or "–"
+            also = ", ".join(also_chooses(s.get("skip_reasons"))) or "–"
             for split, v in s["splits"].items():
                 ci = "{:+.1f} to {:+.1f}".format(*(100 * x for x in interval[split])) if split in interval else "–"
                 extra = " | ".join(_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))

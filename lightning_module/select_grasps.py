@@ -151,10 +151,9 @@ def run(cfg: SelectConfig) -> dict:
 
 
 def summary(result: dict) -> str:
-    from maniskill_tactile.keys import REJECT_REASONS
+    from maniskill_tactile.grasp.selection import also_chooses
 
-    skip = result.get("skip_reasons", REJECT_REASONS)
-    also = ", ".join(r for r in REJECT_REASONS if r not in skip) or "none"
+    also = ", ".join(also_chooses(result.get("skip_reasons"))) or "none"
     lines = [
         f"grasp selection, k={result['k']}, margin={result.get('margin', 0.0)}, rejected it may choose: {also}: "
         "lift success of the planner's first choice vs. the predictor's pick (random = mean over the K candidates, "

@@ -22,7 +22,6 @@ from maniskill_tactile.grasp.episode import (
 from maniskill_tactile.grasp.planner import AnalyticPlanner, Grasp, GraspPerturbation
 from maniskill_tactile.grasp.selection import (
     SelectionResult,
-    _valid,
     candidate_grasps,
     check_skip_reasons,
     choose,
@@ -32,6 +31,7 @@ from maniskill_tactile.grasp.selection import (
     restore_episode_state,
     save_episode_state,
     select_grasps,
+    selectable_mask,
 )
 
 LIGHT_BOX = "box:60x30x60@0.1"
@@ -88,12 +88,12 @@ def test_margin_sweep_replays_the_rule_on_recorded_episodes():
 
 def test_skip_reasons_decide_which_rejected_candidates_may_be_chosen():
     reasons = [["", "one_finger", "missed"], ["missed", "disturbed", "missed"]]
-    np.testing.assert_array_equal(_valid(reasons), [[True, False, False], [False, False, False]])
-    sel = _valid(reasons, check_skip_reasons(["missed"]))
+    np.testing.assert_array_equal(selectable_mask(reasons), [[True, False, False], [False, False, False]])
+    sel = selectable_mask(reasons, check_skip_reasons(["missed"]))
     np.testing.assert_array_equal(sel, [[True, True, False], [False, True, False]])
     prob = np.array([[0.2, 0.9, 0.95], [0.1, 0.3, 0.9]])
     assert choose(prob, sel)[1].tolist() == [1, 1]  # the one-finger / disturbed grasp, never the missed one
-    assert choose(prob, _valid(reasons))[1].tolist() == [0, 2]  # the validity rule: all rejected -> raw argmax
+    assert choose(prob, selectable_mask(reasons))[1].tolist() == [0, 2]  # the validity rule: all rejected -> raw argmax
     assert check_skip_reasons(None) == keys.REJECT_REASONS
     with pytest.raises(ValueError, match="skip_reasons.*'slipped'"):
         check_skip_reasons(["missed", "slipped"])

@@ -107,9 +107,15 @@ def choose(prob: np.ndarray, valid: np.ndarray, margin: float = 0.0) -> tuple[np
 
 
 # ------------------------------------------------------------------------------------------------ selection
-def _valid(reasons: list[list[str]], skip: Sequence[str] = keys.REJECT_REASONS) -> np.ndarray:
+def selectable_mask(reasons: list[list[str]], skip: Sequence[str] = keys.REJECT_REASONS) -> np.ndarray:
     """[B][K] reject reasons -> [B,K] bool, True where the candidate was kept ("") or its reason is not in `skip`."""
     return np.array([[r == "" or r not in skip for r in row] for row in reasons], dtype=bool)
+
+
+def also_chooses(skip: Sequence[str] | None) -> list[str]:
+    """The reject reasons whose candidates may still be chosen under `skip` (none for the validity rule)."""
+    skip = check_skip_reasons(skip)
+    return [r for r in keys.REJECT_REASONS if r not in skip]
 
 
 def check_skip_reasons(skip: Sequence[str] | None) -> tuple[str, ...]:
@@ -144,12 +150,12 @@ class SelectionResult:
     @property
     def valid(self) -> np.ndarray:
         """[B,K] bool, the candidates the validity rule keeps."""
-        return _valid(self.reject_reason)
+        return selectable_mask(self.reject_reason)
 
     @property
     def selectable(self) -> np.ndarray:
         """[B,K] bool, the candidates the predictor may choose (valid, or rejected for a reason not skipped)."""
-        return _valid(self.reject_reason, self.skip_reasons)
+        return selectable_mask(self.reject_reason, self.skip_reasons)
 
     @property
     def predictor_label(self) -> np.ndarray:
@@ -233,7 +239,7 @@ def select_grasps(
             samples.append({**batch, keys.LABEL: labels[-1].astype(np.uint8)})  # as episode_sample writes it
     prob = np.stack(probs, axis=1)  # [B,K]
     reason = [list(r) for r in zip(*reasons, strict=True)]  # [B][K]
-    score, chosen = choose(prob, _valid(reason, skip).reshape(prob.shape), margin)
+    score, chosen = choose(prob, selectable_mask(reason, skip).reshape(prob.shape), margin)
     base = env.unwrapped
     return SelectionResult(
         seeds=[int(s) for s in seeds],
@@ -382,7 +388,7 @@ def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 
             continue
         prob = np.array([e["probability"] for e in eps], dtype=float)
         skip = check_skip_reasons(result.get("skip_reasons"))
-        valid = np.array([_valid([e["reason"]], skip)[0] if "reason" in e else e["valid"] for e in eps], dtype=bool)
+        valid = np.array([selectable_mask([e["reason"]], skip)[0] if "reason" in e else e["valid"] for e in eps], dtype=bool)
         label = np.array([e["label"] for e in eps], dtype=float)
         rows = np.arange(len(eps))
         out[split] = {float(m): float(label[rows, choose(prob, valid, m)[1]].mean()) for m in margins}
