@@ -8,7 +8,8 @@
 #      missed one) on the same test episodes (seed 0, noisy first choice);
 #   4. the report (the new selection tables land beside the demo's).
 # Usage: scripts/selection_study.sh [--smoke] [--demo DIR]
-#   default  ~1 h on this 2-core CPU, estimated from its parts: record 13 min, train ~25 min, test ~17 min
+#   default  ~40 min on this 2-core CPU, from its parts measured alone or in pairs: record 13 min, train 10 min,
+#            test ~17 min (two selection runs at once)
 #   --smoke  a few minutes on runs/demo-smoke (CI runs it after the smoke demo)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,7 +19,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --smoke) SMOKE=1 ;;
     --demo) DEMO=$2; shift ;;
-    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
     *) echo "selection_study.sh: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
   shift
