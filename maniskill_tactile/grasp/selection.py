@@ -375,6 +375,11 @@ def _evaluate_object(
     return rows, details
 
 
+def _episodes(split: dict) -> list[dict]:
+    """The per-episode details of one split of a `grasp_selection.json` result, over all its objects."""
+    return [e for o in split.get("per_object", {}).values() for e in o.get("episodes_detail", [])]
+
+
 def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 0.3)) -> dict[str, dict]:
     """Predictor success per split if `choose` had used each margin, from a result's per-episode details.
 
@@ -382,12 +387,12 @@ def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 
     reuses the test episodes: a diagnostic of the rule, not a way to tune it. {split: {margin: success}}.
     """
     out: dict[str, dict] = {}
+    skip = check_skip_reasons(result.get("skip_reasons"))
     for split, v in result["splits"].items():
-        eps = [e for o in v.get("per_object", {}).values() for e in o.get("episodes_detail", [])]
+        eps = _episodes(v)
         if not eps:
             continue
         prob = np.array([e["probability"] for e in eps], dtype=float)
-        skip = check_skip_reasons(result.get("skip_reasons"))
         valid = np.array([selectable_mask([e["reason"]], skip)[0] if "reason" in e else e["valid"] for e in eps], dtype=bool)
         label = np.array([e["label"] for e in eps], dtype=float)
         rows = np.arange(len(eps))
@@ -403,7 +408,7 @@ def gain_interval(result: dict, n_boot: int = 2000, seed: int = 0) -> dict[str, 
     out: dict[str, tuple[float, float]] = {}
     rng = np.random.default_rng(seed)
     for split, v in result["splits"].items():
-        eps = [e for o in v.get("per_object", {}).values() for e in o.get("episodes_detail", []) if "chosen" in e]
+        eps = [e for e in _episodes(v) if "chosen" in e]
         if not eps:
             continue
         diff = np.array([e["label"][e["chosen"]] - e["label"][0] for e in eps], dtype=float)
