@@ -99,3 +99,30 @@ class GraspStabilityPredictor:
     def predict(self, batch: dict) -> np.ndarray:
         """Success probabilities, float32 [B]."""
         return torch.sigmoid(self.module(self.to_model_batch(batch))).float().cpu().numpy()
+
+
+class EnsemblePredictor:
+    """The mean P(success) of several trained predictors (a deep ensemble), e.g. one trained on the collected
+    dataset and one on recorded grasp-selection candidates. Each member reads the inputs its own checkpoint needs.
+
+    ``member_probabilities(batch)`` gives every member's [M,B] probabilities, so a selection run can store them and
+    any one member's choice can be replayed from the same episodes (`maniskill_tactile.grasp.selection.replay`).
+    """
+
+    def __init__(self, members: list[GraspStabilityPredictor]):
+        if not members:
+            raise ValueError("EnsemblePredictor needs at least one member")
+        self.members = list(members)
+        self.modalities: list[str] = sorted({m for p in self.members for m in p.modalities})
+
+    @classmethod
+    def from_checkpoints(cls, paths: list[str | Path], device: str | torch.device | None = None) -> EnsemblePredictor:
+        return cls([GraspStabilityPredictor.from_checkpoint(p, device) for p in paths])
+
+    def member_probabilities(self, batch: dict) -> np.ndarray:
+        """Success probabilities of each member, float32 [M,B]."""
+        return np.stack([p.predict(batch) for p in self.members])
+
+    def predict(self, batch: dict) -> np.ndarray:
+        """Mean success probability over the members, float32 [B]."""
+        return self.member_probabilities(batch).mean(0)

@@ -272,6 +272,7 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
             for p, sw in sweeps:
                 for split, v in sw.items():
                     md.append(f"| {p.parent.name} | {split} | " + " | ".join(_pct(v[m]) if m in v else "–" for m in margins) + " |\n")
+        md += _member_replays(results)
     if dataset is not None:
         from maniskill_tactile.collect.viewer import render_grid  # noqa: PLC0415 - optional dependency on the dataset
 
@@ -280,6 +281,43 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
     (out / "report.md").write_text("".join(md))
     log.info("report written to %s", out / "report.md")
     return out / "report.md"
+
+
+def _member_name(checkpoint: str) -> str:
+    """.../<group>/<run>/checkpoints/model.ckpt -> "<group>/<run>"."""
+    return "/".join(Path(checkpoint).parts[-4:-2]) or str(checkpoint)
+
+
+def _member_replays(results: list[tuple[Path, dict]]) -> list[str]:
+    """Markdown: each ensemble run replayed with every member alone and with its first K/2 candidates."""
+    from maniskill_tactile.grasp.selection import episode_details, gain_interval, replay  # noqa: PLC0415 - only with selection results
+
+    def stored(s: dict) -> bool:
+        eps = [e for v in s["splits"].values() for e in episode_details(v)]
+        return bool(eps) and all("member_probability" in e for e in eps)
+
+    runs = [(p, s) for p, s in results if isinstance(s.get("checkpoint"), list) and stored(s)]
+    if not runs:
+        return []
+    md = ["\nEnsemble runs replayed from their own episodes (every candidate was lifted and each member's P(success) "
+          "stored): each member alone, and the first K/2 candidates only (candidate j does not depend on K), under "
+          "the run's margin and rule.\n\n"
+          "| run | objects | predictor | K | episodes | planner's first choice | predictor's choice | gain (pp) "
+          "| gain 95 % CI | oracle |\n|---|---|---|---|---|---|---|---|---|---|\n"]
+    for p, s in runs:
+        names = ["mean of " + " + ".join(_member_name(c) for c in s["checkpoint"])]
+        names += [_member_name(c) for c in s["checkpoint"]]
+        for k in sorted({int(s["k"]), max(1, int(s["k"]) // 2)}, reverse=True):
+            for member, name in zip([None, *range(len(s["checkpoint"]))], names, strict=True):
+                r = replay(s, k=k, member=member)
+                interval = gain_interval(r)
+                for split, v in r["splits"].items():
+                    ci = "{:+.1f} to {:+.1f}".format(*(100 * x for x in interval[split]))
+                    md.append(f"| {p.parent.name} | {split} | {name} | {k} | {v['episodes']} | "
+                              f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
+                              f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {ci} | "
+                              f"{_pct(v['oracle_success'])} |\n")
+    return md
 
 
 def main(argv: list[str] | None = None) -> int:

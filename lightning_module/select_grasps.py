@@ -3,6 +3,8 @@
     python -m lightning_module.select_grasps checkpoint=RUN/checkpoints/model.ckpt dataset=data/tiny \\
         episodes=20 k=8 out=RUN/selection
     python -m lightning_module.select_grasps checkpoint=... objects=[005_tomato_soup_can] unknown=[009_gelatin_box]
+    # an ensemble: the mean P(success) of several checkpoints (each member's stored, see selection.replay)
+    python -m lightning_module.select_grasps 'checkpoint=[A/model.ckpt,B/model.ckpt]' dataset=data/tiny k=12
     # every candidate (rejected ones too) of other episodes as a training dataset for a ranking predictor
     python -m lightning_module.select_grasps checkpoint=... dataset=data/tiny splits=[known] seed=1 record=data/cand
 
@@ -18,6 +20,7 @@ import logging
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 from omegaconf import OmegaConf
@@ -27,7 +30,7 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class SelectConfig:
-    checkpoint: str = "???"  # a trained model's checkpoints/model.ckpt
+    checkpoint: Any = "???"  # a trained model's checkpoints/model.ckpt, or a list of them: their mean P(success)
     dataset: str | None = None  # dataset folder: objects, scales and splits from its index.csv
     objects: list[str] = field(default_factory=list)  # known objects (when no dataset)
     unknown: list[str] = field(default_factory=list)  # unknown objects (when no dataset)
@@ -72,6 +75,19 @@ def objects_from_dataset(root: str | Path) -> tuple[dict[str, list[str]], dict[s
     return splits, {str(r.object_id): float(r.scale) for r in rows.itertuples()}
 
 
+def load_predictor(checkpoint: Any, device: str | None = None):
+    """One checkpoint path -> `GraspStabilityPredictor`; a list of them -> `EnsemblePredictor` (mean P(success),
+    each member's probabilities stored per candidate)."""
+    from .predictor import EnsemblePredictor, GraspStabilityPredictor
+
+    if isinstance(checkpoint, str):
+        return GraspStabilityPredictor.from_checkpoint(checkpoint, device=device)
+    paths = list(checkpoint) if isinstance(checkpoint, (list, tuple)) else None
+    if not paths or not all(isinstance(p, str) for p in paths):
+        raise ValueError(f"select_grasps: checkpoint= expects a path or a non-empty list of paths, got {checkpoint!r}")
+    return EnsemblePredictor.from_checkpoints(paths, device=device)
+
+
 def run(cfg: SelectConfig) -> dict:
     import gymnasium as gym
     import torch
@@ -80,8 +96,6 @@ def run(cfg: SelectConfig) -> dict:
     from maniskill_tactile.grasp.episode import EpisodeConfig
     from maniskill_tactile.grasp.planner import AnalyticPlanner, GraspPerturbation
     from maniskill_tactile.grasp.selection import evaluate_selection
-
-    from .predictor import GraspStabilityPredictor
 
     if cfg.torch_threads:
         torch.set_num_threads(int(cfg.torch_threads))
@@ -102,7 +116,7 @@ def run(cfg: SelectConfig) -> dict:
         from maniskill_tactile.collect.candidates import CandidateRecorder
 
         recorder = CandidateRecorder(cfg.record)
-    predictor = GraspStabilityPredictor.from_checkpoint(cfg.checkpoint, device=cfg.device)
+    predictor = load_predictor(cfg.checkpoint, cfg.device)
     env_kwargs = OmegaConf.to_container(OmegaConf.create(cfg.env)) if cfg.env else {}
 
     def make_env(object_id: str):
@@ -139,7 +153,7 @@ def run(cfg: SelectConfig) -> dict:
     if recorder is not None:
         log.info("recorded %d candidates -> %s", len(recorder.rows), recorder.close())
     result.update(
-        checkpoint=str(cfg.checkpoint),
+        checkpoint=cfg.checkpoint if isinstance(cfg.checkpoint, str) else [str(p) for p in cfg.checkpoint],
         modalities=predictor.modalities,
         scales=scales,
         config=OmegaConf.to_container(OmegaConf.structured(cfg)),
@@ -167,6 +181,14 @@ def summary(result: dict) -> str:
             f"first_valid={v['filter_success']:.3f}  random={v['random_success']:.3f}  "
             f"oracle={v['oracle_success']:.3f}  chose_first={v['chose_first_share']:.2f}"
         )
+    if isinstance(result.get("checkpoint"), list):
+        from maniskill_tactile.grasp.selection import replay
+
+        for m, ckpt in enumerate(result["checkpoint"]):
+            alone = replay(result, member=m)["splits"]
+            gains = "  ".join(f"{s}={100 * (v['predictor_success'] - v['planner_success']):+.1f} pp"
+                              for s, v in alone.items())
+            lines.append(f"  member {m} alone (replayed on these episodes): {gains}  [{ckpt}]")
     return "\n".join(lines)
 
 

@@ -4,12 +4,13 @@
 #      write every candidate (rejected ones too) with its lift outcome as a dataset -- this run is also a
 #      validation measurement of the demo's predictor;
 #   2. train V+D+T(B) on those candidates (BCE + a pairwise ranking loss within each episode);
-#   3. test: the demo's predictor (validity rule) and the candidate-trained one (may choose any candidate but a
-#      missed one) on the same test episodes (seed 0, noisy first choice);
+#   3. test: the ensemble of both predictors (mean P(success), validity rule, plain argmax) with K=12 candidates
+#      on fresh test episodes (seed 2, noisy first choice); each member alone and the first 6 candidates are
+#      replayed from the same episodes in the report;
 #   4. the report (the new selection tables land beside the demo's).
 # Usage: scripts/selection_study.sh [--smoke] [--demo DIR]
-#   default  ~40 min on this 2-core CPU, from its parts measured alone or in pairs: record 13 min, train 10 min,
-#            test ~17 min (two selection runs at once)
+#   default  ~55 min on this 2-core CPU, from its parts measured alone: record 13 min, train 10 min,
+#            test ~30 min
 #   --smoke  a few minutes on runs/demo-smoke (CI runs it after the smoke demo)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,18 +20,19 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --smoke) SMOKE=1 ;;
     --demo) DEMO=$2; shift ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "selection_study.sh: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
   shift
 done
 PY=.venv/bin/python
 if [ "$SMOKE" = 1 ]; then
-  DEMO=${DEMO:-runs/demo-smoke}; REC_EPISODES=3; TEST_EPISODES=2; K=3; EPOCHS=1; TEST_FRACTION=0.5
+  DEMO=${DEMO:-runs/demo-smoke}; REC_EPISODES=3; TEST_EPISODES=2; K=3; TEST_K=4; EPOCHS=1; TEST_FRACTION=0.5
 else
-  DEMO=${DEMO:-runs/demo}; REC_EPISODES=20; TEST_EPISODES=20; K=6; EPOCHS=8; TEST_FRACTION=0.1
+  DEMO=${DEMO:-runs/demo}; REC_EPISODES=20; TEST_EPISODES=20; K=6; TEST_K=12; EPOCHS=8; TEST_FRACTION=0.1
 fi
-MARGIN=0.1
+MARGIN=0.1       # the recording's (validation) run, as in the demo
+TEST_MARGIN=0.0  # the test: lift the most confident candidate
 OUT="$DEMO/selection_study"    # candidates + the model trained on them (outside train/: not an ablation run)
 SEL="$DEMO/train/selection"     # selection results: under train/, where the report looks
 for need in "$DEMO/data/index.csv" "$DEMO/train/selection_noisy_planner/grasp_selection.json"; do
@@ -43,11 +45,11 @@ echo "[study] demo's predictor: $best"
 start=$(date +%s)
 stage_start=$start
 stage_done() { local now; now=$(date +%s); echo "[study]   ($1 took $(( now - stage_start )) s)"; stage_start=$now; }
-COMMON=(dataset="$DEMO/data" k=$K margin=$MARGIN env.side_camera_size=112 'first_choice_noise={}')
+COMMON=(dataset="$DEMO/data" env.side_camera_size=112 'first_choice_noise={}')
 
 echo "[study] 1/4 record the candidates of $REC_EPISODES episodes per known object (seed 1) -> $OUT/candidates"
 rm -rf "$OUT/candidates" "${SEL}_validation_demo_predictor"
-$PY -m lightning_module.select_grasps checkpoint="$best" "${COMMON[@]}" 'splits=[known]' seed=1 \
+$PY -m lightning_module.select_grasps checkpoint="$best" "${COMMON[@]}" k=$K margin=$MARGIN 'splits=[known]' seed=1 \
   episodes=$REC_EPISODES record="$OUT/candidates" out="${SEL}_validation_demo_predictor"
 stage_done record
 
@@ -58,16 +60,10 @@ $PY -m lightning_module.train experiment=cpu_small data.root="$OUT/candidates" m
   hydra.run.dir="$OUT/model"
 stage_done train
 
-echo "[study] 3/4 test both predictors on $TEST_EPISODES episodes per object (seed 0) -> ${SEL}_test_*"
-rm -rf "${SEL}_test_demo_predictor" "${SEL}_test_candidate_predictor"
-# two processes, one per core: the same episodes and candidates, two predictors
-$PY -m lightning_module.select_grasps checkpoint="$best" "${COMMON[@]}" seed=0 episodes=$TEST_EPISODES \
-  out="${SEL}_test_demo_predictor" progress=false > "$OUT/test_demo_predictor.log" 2>&1 &
-demo_pid=$!
-$PY -m lightning_module.select_grasps checkpoint="$OUT/model/checkpoints/model.ckpt" "${COMMON[@]}" seed=0 \
-  episodes=$TEST_EPISODES 'skip_reasons=[missed]' out="${SEL}_test_candidate_predictor"
-wait $demo_pid || { echo "[study] the demo predictor's test failed; log: $OUT/test_demo_predictor.log" >&2; exit 1; }
-tail -n 3 "$OUT/test_demo_predictor.log"
+echo "[study] 3/4 test the ensemble of both on $TEST_EPISODES episodes per object, K=$TEST_K (seed 2) -> ${SEL}_test_ensemble"
+rm -rf "${SEL}_test_ensemble"
+$PY -m lightning_module.select_grasps "checkpoint=[$best,$OUT/model/checkpoints/model.ckpt]" "${COMMON[@]}" \
+  k=$TEST_K margin=$TEST_MARGIN seed=2 episodes=$TEST_EPISODES out="${SEL}_test_ensemble"
 stage_done test
 
 echo "[study] 4/4 report -> $DEMO/report"

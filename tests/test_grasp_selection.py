@@ -28,6 +28,7 @@ from maniskill_tactile.grasp.selection import (
     evaluate_selection,
     gain_interval,
     margin_sweep,
+    replay,
     restore_episode_state,
     save_episode_state,
     select_grasps,
@@ -84,6 +85,57 @@ def test_margin_sweep_replays_the_rule_on_recorded_episodes():
     result = {"splits": {"known": {"per_object": {"a": {"episodes_detail": ep}}}}}
     sweep = margin_sweep(result, margins=(0.0, 0.1, 0.2))["known"]
     assert sweep == {0.0: 0.5, 0.1: 1.0, 0.2: 0.5}
+
+
+def _ensemble_result():
+    """Two episodes, K=3, two members who disagree; the run chose by their mean under the validity rule."""
+    ep = [
+        {"seed": 1, "label": [0, 1, 0], "reason": ["", "", ""], "valid": [True] * 3,
+         "member_probability": [[0.6, 0.9, 0.1], [0.6, 0.1, 0.95]]},  # member 0 finds the held grasp
+        {"seed": 2, "label": [1, 0, 1], "reason": ["", "", "one_finger"], "valid": [True, True, False],
+         "member_probability": [[0.2, 0.8, 0.3], [0.7, 0.4, 0.99]]},  # member 1 keeps the held first choice
+    ]  # fmt: skip
+    for e in ep:
+        e["probability"] = np.mean(e["member_probability"], 0).round(4).tolist()
+        e["chosen"] = int(choose(np.array([e["probability"]]), np.array([e["valid"]]))[1][0])
+    return {"k": 3, "margin": 0.0, "checkpoint": ["a.ckpt", "b.ckpt"],
+            "splits": {"known": {"per_object": {"obj": {"episodes_detail": ep}}}, "unknown": {"per_object": {}}}}
+
+
+def test_replay_answers_for_one_member_or_fewer_candidates():
+    result = _ensemble_result()
+    same = replay(result)  # the mean: [0.6, 0.5, 0.525] -> 0 (fails); [0.45, 0.6, -] -> 1 (fails)
+    assert set(same["splits"]) == {"known"}  # no details for "unknown": left out
+    assert [e["chosen"] for e in same["splits"]["known"]["per_object"]["obj"]["episodes_detail"]] == [0, 1]
+    known = same["splits"]["known"]
+    assert (known["planner_success"], known["predictor_success"], known["oracle_success"]) == (0.5, 0.0, 1.0)
+    # member 0 alone: 1 (holds), 1 (fails); member 1 alone: 2 (fails), 0 (holds; its 0.99 is rejected)
+    m0, m1 = (replay(result, member=m)["splits"]["known"] for m in (0, 1))
+    assert (m0["predictor_success"], m0["chose_first_share"]) == (0.5, 0.0)
+    assert (m1["predictor_success"], m1["chose_first_share"]) == (0.5, 0.5)
+    assert replay(result, member=1)["checkpoint"] == "b.ckpt"
+    from lightning_module.select_grasps import summary
+
+    text = summary(same)  # the CLI's summary names each member's own gain on the same episodes
+    assert "predictor=0.000  gain=-50.0 pp" in text
+    assert "member 0 alone (replayed on these episodes): known=+0.0 pp  [a.ckpt]" in text
+    # the first two candidates only: member 1 keeps the first choice both times
+    k2 = replay(result, k=2, member=1)
+    assert k2["k"] == 2 and k2["replay"] == {"k": 2, "member": 1, "margin": 0.0, "skip_reasons": list(keys.REJECT_REASONS)}
+    assert [e["chosen"] for e in k2["splits"]["known"]["per_object"]["obj"]["episodes_detail"]] == [0, 0]
+    assert (k2["splits"]["known"]["predictor_success"], k2["splits"]["known"]["oracle_success"]) == (0.5, 1.0)
+    # member 1 may also choose one-finger grasps: its 0.99 in episode 1 (which also holds)
+    loose = replay(result, member=1, skip_reasons=["missed"])["splits"]["known"]
+    assert [e["chosen"] for e in loose["per_object"]["obj"]["episodes_detail"]] == [2, 2]
+    assert loose["predictor_success"] == 0.5 and loose["chose_first_share"] == 0.0
+    with pytest.raises(ValueError, match="k=4"):
+        replay(result, k=4)
+    with pytest.raises(ValueError, match="member=2"):
+        replay(result, member=2)
+    plain = {**result, "splits": {"known": {"per_object": {"obj": {"episodes_detail": [
+        {k: v for k, v in e.items() if k != "member_probability"} for e in result["splits"]["known"]["per_object"]["obj"]["episodes_detail"]]}}}}}  # fmt: skip
+    with pytest.raises(ValueError, match="member_probability"):
+        replay(plain, member=0)
 
 
 def test_skip_reasons_decide_which_rejected_candidates_may_be_chosen():
@@ -197,13 +249,22 @@ def test_objects_and_splits_come_from_the_dataset_index(tmp_path):
 class YawPredictor:
     """P(success) a known function of the grasp it is shown: highest for the candidate with the largest yaw."""
 
+    modalities: list[str] = []
+    sign = 4.0
+
     def __init__(self):
         self.calls = []
 
     def predict(self, batch):
         assert keys.LABEL not in batch  # the label is not known before the lift
         self.calls.append(batch[keys.GRASP].copy())
-        return 1.0 / (1.0 + np.exp(-4.0 * batch[keys.GRASP][:, 3]))
+        return 1.0 / (1.0 + np.exp(-self.sign * batch[keys.GRASP][:, 3]))
+
+
+class NegYawPredictor(YawPredictor):
+    """Highest for the smallest yaw: disagrees with YawPredictor."""
+
+    sign = -4.0
 
 
 def _make(object_id=LIGHT_BOX):
@@ -310,3 +371,26 @@ def test_evaluate_selection_reports_both_splits():
             assert split[key] in (0.0, 0.5, 1.0)
         assert split["oracle_success"] >= max(split["planner_success"], split["predictor_success"])
         assert len(obj["episodes_detail"]) == 2 and len(obj["episodes_detail"][0]["label"]) == 2
+
+
+@pytest.mark.sim
+def test_replay_of_an_ensemble_run_is_the_run_of_one_member_with_fewer_candidates():
+    from lightning_module.predictor import EnsemblePredictor
+
+    def run(predictor, k):
+        return evaluate_selection(lambda oid: _make(oid), predictor, [LIGHT_BOX], episodes_per_object=1, k=k,
+                                  perturbation=CANDIDATES, progress=False, seed=4)  # fmt: skip
+
+    ens = run(EnsemblePredictor([YawPredictor(), NegYawPredictor()]), 4)
+    (ep,) = ens["splits"]["known"]["per_object"][LIGHT_BOX]["episodes_detail"]
+    assert np.array(ep["member_probability"]).shape == (2, 4)
+    np.testing.assert_allclose(np.mean(ep["member_probability"], 0), ep["probability"], atol=2e-4)
+    live = run(NegYawPredictor(), 2)  # what member 1 alone would have done with the first two candidates
+    (ep2,) = live["splits"]["known"]["per_object"][LIGHT_BOX]["episodes_detail"]
+    assert ep2["label"] == ep["label"][:2] and ep2["reason"] == ep["reason"][:2]  # the same grasps, the same lifts
+    assert ep2["probability"] == ep["member_probability"][1][:2]
+    again = replay(ens, k=2, member=1)
+    (ep3,) = again["splits"]["known"]["per_object"][LIGHT_BOX]["episodes_detail"]
+    assert ep3["chosen"] == ep2["chosen"]
+    for key in ("planner_success", "predictor_success", "filter_success", "oracle_success", "chose_first_share"):
+        assert again["splits"]["known"][key] == live["splits"]["known"][key], key

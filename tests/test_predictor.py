@@ -89,3 +89,34 @@ def test_touch_source_mismatch_is_named():
     with pytest.raises(KeyError, match="touch_source='deformation'"):
         p.predict({keys.TACTILE_LEFT_RGB: np.zeros((1, 40, 30, 3), np.uint8)})
     assert p.predict({keys.TACTILE_LEFT_DEFORMATION: np.zeros((2, 40, 30), np.float32)}).shape == (2,)
+
+
+def test_ensemble_is_the_mean_of_its_members(run):
+    from types import SimpleNamespace
+
+    from lightning_module.predictor import EnsemblePredictor
+    from lightning_module.select_grasps import load_predictor
+
+    root, ckpt, pred = run
+    batch = _rows(root, pred["sample_id"].tolist()[:5])
+    a, b = GraspStabilityPredictor.from_checkpoint(ckpt, "cpu"), GraspStabilityPredictor.from_checkpoint(ckpt, "cpu")
+    with torch.no_grad():  # a second member that disagrees: its logits shifted by +1
+        [p for n, p in b.module.named_parameters() if n.endswith("bias")][-1].add_(1.0)
+    pa, pb = a.predict(batch), b.predict(batch)
+    assert (pb > pa).all()
+    ens = EnsemblePredictor([a, b])
+    np.testing.assert_allclose(ens.member_probabilities(batch), np.stack([pa, pb]), atol=1e-6)
+    np.testing.assert_allclose(ens.predict(batch), (pa + pb) / 2, atol=1e-6)
+    assert ens.modalities == ["depth", "vision"]
+    stubs = [SimpleNamespace(modalities=["touch_both"]), SimpleNamespace(modalities=["vision", "depth"])]
+    assert EnsemblePredictor(stubs).modalities == ["depth", "touch_both", "vision"]
+    # select_grasps' checkpoint=: one path -> one predictor, a list -> their ensemble
+    assert isinstance(load_predictor(str(ckpt), "cpu"), GraspStabilityPredictor)
+    two = load_predictor([str(ckpt), str(ckpt)], "cpu")
+    assert isinstance(two, EnsemblePredictor) and len(two.members) == 2
+    np.testing.assert_allclose(two.predict(batch), pa, atol=1e-6)
+    for bad in ([], [str(ckpt), 3], 7):
+        with pytest.raises(ValueError, match="checkpoint="):
+            load_predictor(bad, "cpu")
+    with pytest.raises(ValueError, match="at least one"):
+        EnsemblePredictor([])

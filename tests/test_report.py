@@ -94,3 +94,28 @@ def test_grasp_selection_table(ablation, tmp_path):
     text = report.write_report([ablation], tmp_path / "r").read_text()
     assert "| selection_noisy_planner | known | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 |" in text  # +0.5 beats all margins
     assert "| +100.0 | +100.0 to +100.0 |" in text  # one episode, chosen held, first failed: the interval is a point
+
+
+def test_ensemble_runs_are_replayed_per_member_and_with_half_the_candidates(ablation, tmp_path):
+    from maniskill_tactile.grasp.selection import replay
+
+    ep = [  # member 0 finds the held candidate 3, member 1 the held candidate 1; the mean finds 3 too
+        {"seed": 1, "label": [0, 1, 0, 1], "reason": [""] * 4, "valid": [True] * 4,
+         "member_probability": [[0.5, 0.2, 0.1, 0.9], [0.5, 0.8, 0.1, 0.7]]},
+    ]  # fmt: skip
+    ep[0]["probability"] = [0.5, 0.5, 0.1, 0.8]
+    raw = {"k": 4, "margin": 0.0, "checkpoint": ["runs/a/train/m0/checkpoints/model.ckpt", "x/b/m1/checkpoints/model.ckpt"],
+           "splits": {"known": {"per_object": {"o": {"episodes_detail": ep}}}}}
+    sel = ablation / "selection_test_ensemble"
+    sel.mkdir()
+    (sel / "grasp_selection.json").write_text(json.dumps(replay(raw)))  # rates filled in from the details
+    text = report.write_report([ablation], tmp_path / "r").read_text()
+    row = "| selection_test_ensemble | known | {} | {} | 1 | 0.0 | {} | {} | {} | 100.0 |"
+    assert row.format("mean of train/m0 + b/m1", 4, "100.0", "+100.0", "+100.0 to +100.0") in text
+    assert row.format("train/m0", 4, "100.0", "+100.0", "+100.0 to +100.0") in text
+    assert row.format("b/m1", 4, "100.0", "+100.0", "+100.0 to +100.0") in text
+    # the first two candidates: the mean ties (0.5, 0.5) and keeps the failed first choice, member 0 keeps it too,
+    # member 1 (0.8) takes the held candidate 1
+    for name, got in (("mean of train/m0 + b/m1", "0.0"), ("train/m0", "0.0"), ("b/m1", "100.0")):
+        gain = "+0.0" if got == "0.0" else "+100.0"
+        assert row.format(name, 2, got, gain, f"{gain} to {gain}") in text

@@ -8,7 +8,9 @@ picks", "lift the first valid one", a random pick (the mean over candidates) and
 most any ranking of these candidates could reach) -- all on the same grasps from the same state.
 
 The predictor is anything with ``predict(batch: dict[dataset key, array [B, ...]]) -> [B] probabilities``
-(`lightning_module.predictor.GraspStabilityPredictor`), so this module needs no Lightning.
+(`lightning_module.predictor.GraspStabilityPredictor`), so this module needs no Lightning. One that also has
+``member_probabilities(batch) -> [M,B]`` (`EnsemblePredictor`) has every member's probabilities stored, so `replay`
+can answer "what would one member alone, fewer candidates, or another margin have chosen" from the same episodes.
 """
 
 from __future__ import annotations
@@ -143,6 +145,7 @@ class SelectionResult:
     timings: dict[str, float] = field(default_factory=dict)
     skip_reasons: tuple[str, ...] = keys.REJECT_REASONS  # reject reasons whose candidates are never chosen
     samples: list[dict] | None = None  # with record=True: [K] dataset rows ([B, ...] arrays), lift label set
+    member_probability: np.ndarray | None = None  # [B,M,K] each ensemble member's P(success) (probability = mean)
 
     def _at(self, idx: np.ndarray) -> np.ndarray:
         return self.label[np.arange(len(idx)), idx]
@@ -220,7 +223,8 @@ def select_grasps(
     cands = candidate_grasps(first, k, perturbation, seeds)
     timings["plan"] = time.perf_counter() - t
 
-    probs, reasons, labels, samples = [], [], [], []
+    members = getattr(predictor, "member_probabilities", None)
+    probs, member_probs, reasons, labels, samples = [], [], [], [], []
     for cand in cands:
         t = time.perf_counter()
         restore_episode_state(env, snap)
@@ -229,7 +233,11 @@ def select_grasps(
         t = time.perf_counter()
         batch = episode_sample(env, seeds, ex, torch.zeros_like(ex.unstable))
         batch.pop(keys.LABEL)  # not known before the lift
-        probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
+        if members is None:
+            probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
+        else:
+            member_probs.append(np.asarray(members(batch), dtype=np.float64).reshape(-1, len(seeds)))  # [M,B]
+            probs.append(member_probs[-1].mean(0))
         reasons.append(reject_reasons(ex, cfg))
         timings["predict"] += time.perf_counter() - t
         t = time.perf_counter()
@@ -253,6 +261,7 @@ def select_grasps(
         timings=timings,
         skip_reasons=skip,
         samples=samples if record else None,
+        member_probability=np.stack(member_probs, axis=2).transpose(1, 0, 2) if member_probs else None,
     )
 
 
@@ -358,46 +367,127 @@ def _evaluate_object(
                           skip_reasons, record=record is not None)  # fmt: skip
         if record is not None:
             record(r, n)
-        cols = (r.planner_label, r.predictor_label, r.filter_label, r.random_success, r.oracle_label, r.chosen == 0)
-        rows += [tuple(float(c[j]) for c in cols) for j in range(n)]
-        details += [
-            {
-                "seed": int(r.seeds[j]),
-                "probability": [round(float(x), 4) for x in r.probability[j]],
-                "label": [int(x) for x in r.label[j]],
-                "valid": r.valid[j].tolist(),
-                "reason": list(r.reject_reason[j]),
-                "chosen": int(r.chosen[j]),
-            }
-            for j in range(n)
-        ]
+        rows += _rows(r, n)
+        details += _details(r, n)
         bar.update(n)
     return rows, details
 
 
-def _episodes(split: dict) -> list[dict]:
+def _rows(r: SelectionResult, n: int) -> list[tuple[float, ...]]:
+    """The RATES row of each of the first `n` sub-scenes of `r`."""
+    cols = (r.planner_label, r.predictor_label, r.filter_label, r.random_success, r.oracle_label, r.chosen == 0)
+    return [tuple(float(c[j]) for c in cols) for j in range(n)]
+
+
+def _details(r: SelectionResult, n: int) -> list[dict]:
+    """The `episodes_detail` entries (what `replay` needs) of the first `n` sub-scenes of `r`."""
+    out = []
+    for j in range(n):
+        d = {
+            "seed": int(r.seeds[j]),
+            "probability": [round(float(x), 4) for x in r.probability[j]],
+            "label": [int(x) for x in r.label[j]],
+            "valid": r.valid[j].tolist(),
+            "reason": list(r.reject_reason[j]),
+            "chosen": int(r.chosen[j]),
+        }
+        if r.member_probability is not None:
+            d["member_probability"] = [[round(float(x), 4) for x in m] for m in r.member_probability[j]]
+        out.append(d)
+    return out
+
+
+def episode_details(split: dict) -> list[dict]:
     """The per-episode details of one split of a `grasp_selection.json` result, over all its objects."""
     return [e for o in split.get("per_object", {}).values() for e in o.get("episodes_detail", [])]
 
 
-def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 0.3)) -> dict[str, dict]:
-    """Predictor success per split if `choose` had used each margin, from a result's per-episode details.
+def _from_details(
+    details: list[dict], object_id: str, k: int, member: int | None, margin: float, skip: tuple[str, ...]
+) -> SelectionResult:
+    """The `SelectionResult` (no poses, images or timings) of recorded episodes, choosing again among their first
+    `k` candidates by `member`'s probabilities (None: the run's own) under `margin` and `skip`."""
+    if member is not None:
+        counts = {len(e.get("member_probability", [])) for e in details}
+        if min(counts) <= member:
+            raise ValueError(f"replay: member={member}, but the episodes store {min(counts)} members' probabilities "
+                             "(only a run with several checkpoints stores member_probability)")
+    prob = np.array([(e["probability"] if member is None else e["member_probability"][member])[:k] for e in details],
+                    dtype=float).reshape(len(details), -1)
+    if all("reason" in e for e in details):
+        reason = [list(e["reason"][:k]) for e in details]
+    elif set(skip) == set(keys.REJECT_REASONS):  # an older result: only which candidates were valid is known
+        reason = [["" if v else keys.REJECT_REASONS[0] for v in e["valid"][:k]] for e in details]
+    else:
+        raise ValueError(f"replay: skip_reasons={list(skip)} needs each candidate's reject reason; these episodes "
+                         "store only valid (a result written before reasons were stored)")
+    score, chosen = choose(prob, selectable_mask(reason, skip).reshape(prob.shape), margin)
+    members = None
+    if member is None and all("member_probability" in e for e in details):
+        members = np.array([[m[:k] for m in e["member_probability"]] for e in details], dtype=float)
+    return SelectionResult(
+        seeds=[int(e.get("seed", 0)) for e in details],
+        object_id=[object_id] * len(details),
+        candidates=np.zeros((*prob.shape, 0)),
+        probability=prob,
+        score=score,
+        reject_reason=reason,
+        chosen=chosen,
+        label=np.array([e["label"][:k] for e in details], dtype=bool).reshape(prob.shape),
+        skip_reasons=skip,
+        member_probability=members,
+    )
 
-    Every candidate was lifted, so any rule can be replayed on the recorded probabilities and outcomes. This
-    reuses the test episodes: a diagnostic of the rule, not a way to tune it. {split: {margin: success}}.
+
+def replay(
+    result: dict,
+    k: int | None = None,
+    member: int | None = None,
+    margin: float | None = None,
+    skip_reasons: Sequence[str] | None = None,
+) -> dict:
+    """A `grasp_selection.json` result as if the run had used only its first `k` candidates, one ensemble
+    `member`'s probabilities, another `margin` or other `skip_reasons` (None: the run's own), from its per-episode
+    details.
+
+    Every candidate was lifted, candidate j does not depend on K (`candidate_grasps`) and restores are exact, so
+    this is the result such a run would have written on the same episodes. Splits without per-episode details are
+    left out. Replaying the test episodes with settings chosen on them is a diagnostic, not a way to tune them.
     """
-    out: dict[str, dict] = {}
-    skip = check_skip_reasons(result.get("skip_reasons"))
+    rule = {
+        "k": int(k if k is not None else result.get("k", 0) or 0),
+        "member": member,
+        "margin": float(result.get("margin", 0.0) if margin is None else margin),
+        "skip_reasons": list(check_skip_reasons(result.get("skip_reasons") if skip_reasons is None else skip_reasons)),
+    }
+    if k is not None and not 1 <= k <= int(result.get("k", k)):
+        raise ValueError(f"replay: k={k}, but the run drew {result.get('k')} candidates per episode")
+    out = {key: v for key, v in result.items() if key != "splits"}
+    out.update({key: rule[key] for key in ("k", "margin", "skip_reasons")}, replay=rule, splits={})
     for split, v in result["splits"].items():
-        eps = _episodes(v)
-        if not eps:
+        if not episode_details(v):
             continue
-        prob = np.array([e["probability"] for e in eps], dtype=float)
-        valid = np.array([selectable_mask([e["reason"]], skip)[0] if "reason" in e else e["valid"] for e in eps], dtype=bool)
-        label = np.array([e["label"] for e in eps], dtype=float)
-        rows = np.arange(len(eps))
-        out[split] = {float(m): float(label[rows, choose(prob, valid, m)[1]].mean()) for m in margins}
+        rows, per_object = [], {}
+        for oid, o in v["per_object"].items():
+            eps = o.get("episodes_detail", [])
+            if not eps:
+                raise ValueError(f"replay: {split}/{oid} has no episodes_detail")
+            r = _from_details(eps, oid, rule["k"] or len(eps[0]["label"]), member, rule["margin"], tuple(rule["skip_reasons"]))
+            per_object[oid] = {**_rates(_rows(r, len(eps))), "episodes_detail": _details(r, len(eps))}
+            rows += _rows(r, len(eps))
+        out["splits"][split] = {**_rates(rows), "per_object": per_object}
+    if member is not None and isinstance(result.get("checkpoint"), list):  # member checked against the details
+        out["checkpoint"] = result["checkpoint"][member]
     return out
+
+
+def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 0.3)) -> dict[str, dict]:
+    """Predictor success per split if `choose` had used each margin (`replay`): {split: {margin: success}}.
+
+    This reuses the test episodes: a diagnostic of the rule, not a way to tune it."""
+    runs = {float(m): replay(result, margin=m)["splits"] for m in margins}
+    splits = next(iter(runs.values()), {})
+    return {s: {m: float(r[s]["predictor_success"]) for m, r in runs.items()} for s in splits}
 
 
 def gain_interval(result: dict, n_boot: int = 2000, seed: int = 0) -> dict[str, tuple[float, float]]:
@@ -408,7 +498,7 @@ def gain_interval(result: dict, n_boot: int = 2000, seed: int = 0) -> dict[str, 
     out: dict[str, tuple[float, float]] = {}
     rng = np.random.default_rng(seed)
     for split, v in result["splits"].items():
-        eps = [e for e in _episodes(v) if "chosen" in e]
+        eps = [e for e in episode_details(v) if "chosen" in e]
         if not eps:
             continue
         diff = np.array([e["label"][e["chosen"]] - e["label"][0] for e in eps], dtype=float)
