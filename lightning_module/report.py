@@ -248,17 +248,39 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                   "| gain (pp) | gain 95 % CI | first valid | random | oracle |\n"
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
         results = [(p, json.loads(p.read_text())) for p in selection]
-        from maniskill_tactile.grasp.selection import also_chooses, gain_interval, margin_sweep  # noqa: PLC0415 - only with selection results
+        from maniskill_tactile.grasp.selection import (  # noqa: PLC0415 - only with selection results
+            also_chooses,
+            episode_details,
+            gain_interval,
+            margin_sweep,
+            pool,
+            rule_of,
+        )
 
+        groups: dict[str, list[tuple[Path, dict]]] = {}
         for p, s in results:
+            groups.setdefault(json.dumps(rule_of(s), sort_keys=True), []).append((p, s))
+        pooled = []
+        for g in groups.values():
+            if len(g) < 2 or not all(episode_details(v) for _, s in g for v in s["splits"].values()):
+                continue
+            name = f"pooled: {' + '.join(p.parent.name for p, _ in g)}"
+            try:
+                pooled.append((name, pool([s for _, s in g])))
+            except ValueError as e:  # e.g. the same episodes run twice
+                log.warning("%s not pooled: %s", name, e)
+        for name, s in [(p.parent.name, s) for p, s in results] + pooled:
             interval = gain_interval(s)
             also = ", ".join(also_chooses(s.get("skip_reasons"))) or "–"
             for split, v in s["splits"].items():
                 ci = "{:+.1f} to {:+.1f}".format(*(100 * x for x in interval[split])) if split in interval else "–"
                 extra = " | ".join(_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))
-                md.append(f"| {p.parent.name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {also} | {v['episodes']} | "
+                md.append(f"| {name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {also} | {v['episodes']} | "
                           f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
                           f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {ci} | {extra} |\n")
+        if pooled:
+            md.append("\n*pooled*: the runs of one rule (same predictor, K, margin, candidates and first-choice noise) "
+                      "on different episode seeds, counted as one set of episodes.\n")
 
         sweeps = [(p, margin_sweep(s)) for p, s in results]
         sweeps = [(p, sw) for p, sw in sweeps if sw]

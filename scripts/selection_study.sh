@@ -5,12 +5,12 @@
 #      validation measurement of the demo's predictor;
 #   2. train V+D+T(B) on those candidates (BCE + a pairwise ranking loss within each episode);
 #   3. test: the ensemble of both predictors (mean P(success), validity rule, plain argmax) with K=12 candidates
-#      on fresh test episodes (seed 2, noisy first choice); each member alone and the first 6 candidates are
-#      replayed from the same episodes in the report;
+#      on fresh test episodes (seeds 2 and 4, one process each, noisy first choice); the report pools the two and
+#      replays each member alone and the first 6 candidates from the same episodes;
 #   4. the report (the new selection tables land beside the demo's).
 # Usage: scripts/selection_study.sh [--smoke] [--demo DIR]
-#   default  ~55 min on this 2-core CPU, from its parts measured alone: record 13 min, train 10 min,
-#            test ~30 min
+#   default  ~55 min on this 2-core CPU, from its parts measured alone or in pairs: record 13 min, train 10 min,
+#            test ~31 min (two selection runs at once, 28-31 min each)
 #   --smoke  a few minutes on runs/demo-smoke (CI runs it after the smoke demo)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -60,10 +60,16 @@ $PY -m lightning_module.train experiment=cpu_small data.root="$OUT/candidates" m
   hydra.run.dir="$OUT/model"
 stage_done train
 
-echo "[study] 3/4 test the ensemble of both on $TEST_EPISODES episodes per object, K=$TEST_K (seed 2) -> ${SEL}_test_ensemble"
-rm -rf "${SEL}_test_ensemble"
-$PY -m lightning_module.select_grasps "checkpoint=[$best,$OUT/model/checkpoints/model.ckpt]" "${COMMON[@]}" \
-  k=$TEST_K margin=$TEST_MARGIN seed=2 episodes=$TEST_EPISODES out="${SEL}_test_ensemble"
+echo "[study] 3/4 test the ensemble of both, K=$TEST_K, on $TEST_EPISODES episodes per object with seeds 2 and 4 -> ${SEL}_test_ensemble_seed{2,4}"
+rm -rf "${SEL}_test_ensemble_seed2" "${SEL}_test_ensemble_seed4"
+# two processes, one per core: the same rule on two sets of fresh episodes (the report pools them)
+ENSEMBLE=("checkpoint=[$best,$OUT/model/checkpoints/model.ckpt]" "${COMMON[@]}" k=$TEST_K margin=$TEST_MARGIN episodes=$TEST_EPISODES)
+$PY -m lightning_module.select_grasps "${ENSEMBLE[@]}" seed=4 out="${SEL}_test_ensemble_seed4" progress=false \
+  > "$OUT/test_ensemble_seed4.log" 2>&1 &
+seed4_pid=$!
+$PY -m lightning_module.select_grasps "${ENSEMBLE[@]}" seed=2 out="${SEL}_test_ensemble_seed2"
+wait $seed4_pid || { echo "[study] the seed-4 test failed; log: $OUT/test_ensemble_seed4.log" >&2; exit 1; }
+tail -n 5 "$OUT/test_ensemble_seed4.log"
 stage_done test
 
 echo "[study] 4/4 report -> $DEMO/report"

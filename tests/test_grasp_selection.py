@@ -28,6 +28,7 @@ from maniskill_tactile.grasp.selection import (
     evaluate_selection,
     gain_interval,
     margin_sweep,
+    pool,
     replay,
     restore_episode_state,
     save_episode_state,
@@ -394,3 +395,23 @@ def test_replay_of_an_ensemble_run_is_the_run_of_one_member_with_fewer_candidate
     assert ep3["chosen"] == ep2["chosen"]
     for key in ("planner_success", "predictor_success", "filter_success", "oracle_success", "chose_first_share"):
         assert again["splits"]["known"][key] == live["splits"]["known"][key], key
+
+
+def test_pool_joins_the_episodes_of_one_rule():
+    a = _ensemble_result()
+    b = _ensemble_result()
+    for e, seed in zip(b["splits"]["known"]["per_object"]["obj"]["episodes_detail"], (3, 4), strict=True):
+        e["seed"] = seed
+        e["label"] = [1] * 3  # every candidate holds in b's episodes
+    both = pool([a, b])
+    known = both["splits"]["known"]
+    assert known["episodes"] == 4 and len(known["per_object"]["obj"]["episodes_detail"]) == 4
+    # a: planner 0.5, pick 0.0 (see the replay test); b: everything holds
+    assert (known["planner_success"], known["predictor_success"], known["oracle_success"]) == (0.75, 0.5, 1.0)
+    assert both["pooled"] == 2
+    with pytest.raises(ValueError, match="repeats episode seeds"):
+        pool([a, a])
+    with pytest.raises(ValueError, match=r"differs from result 0 in \['margin'\]"):
+        pool([a, {**b, "margin": 0.1}])
+    with pytest.raises(ValueError, match="no results"):
+        pool([])

@@ -119,3 +119,27 @@ def test_ensemble_runs_are_replayed_per_member_and_with_half_the_candidates(abla
     for name, got in (("mean of train/m0 + b/m1", "0.0"), ("train/m0", "0.0"), ("b/m1", "100.0")):
         gain = "+0.0" if got == "0.0" else "+100.0"
         assert row.format(name, 2, got, gain, f"{gain} to {gain}") in text
+
+
+def test_runs_of_one_rule_on_other_seeds_are_pooled(ablation, tmp_path):
+    from maniskill_tactile.grasp.selection import replay
+
+    def run(seed, label):
+        ep = {"seed": seed, "label": label, "reason": ["", ""], "valid": [True, True], "probability": [0.2, 0.9]}
+        return replay({"k": 2, "margin": 0.0, "checkpoint": "m.ckpt",
+                       "splits": {"known": {"per_object": {"o": {"episodes_detail": [ep]}}}}})  # fmt: skip
+
+    for name, seed, label in (("selection_s1", 1, [0, 1]), ("selection_s2", 2, [1, 0]), ("selection_other", 3, [0, 1])):
+        (ablation / name).mkdir()
+        result = run(seed, label)
+        if name == "selection_other":
+            result["margin"] = 0.5  # another rule: not pooled
+        (ablation / name / "grasp_selection.json").write_text(json.dumps(result))
+    text = report.write_report([ablation], tmp_path / "r").read_text()
+    # s1: first fails, pick holds; s2: first holds, pick fails -> pooled 50 / 50 over 2 episodes
+    assert "| pooled: selection_s1 + selection_s2 | known | 2 | 0.0 | – | 2 | 50.0 | 50.0 | +0.0 |" in text
+    assert "pooled: selection_other" not in text and "+ selection_other" not in text
+    (ablation / "selection_s3").mkdir()  # s1's episodes again: the same seeds are not pooled twice
+    (ablation / "selection_s3" / "grasp_selection.json").write_text(json.dumps(run(1, [0, 1])))
+    text = report.write_report([ablation], tmp_path / "r").read_text()
+    assert "pooled:" not in text

@@ -481,6 +481,46 @@ def replay(
     return out
 
 
+def rule_of(result: dict) -> dict:
+    """What makes two `grasp_selection.json` results runs of the same rule (all but the episode seeds): k, margin,
+    skip_reasons, checkpoint and the candidate / first-choice noise, episode and env settings of the config."""
+    config = result.get("config", {})
+    rule = {key: result.get(key) for key in ("k", "margin", "skip_reasons", "checkpoint")}
+    rule.update({key: config.get(key) for key in ("candidate_noise", "first_choice_noise", "episode", "env")})
+    return rule
+
+
+def pool(results: Sequence[dict]) -> dict:
+    """Several `grasp_selection.json` results of one rule (same k, margin, skip_reasons, checkpoint and candidate
+    and first-choice noise; other episode seeds) as one result over all their episodes, rates recomputed.
+
+    Episodes with the same seed in two results would be counted twice: that raises."""
+    if not results:
+        raise ValueError("pool: no results")
+    first = rule_of(results[0])
+    for i, r in enumerate(results[1:], 1):
+        diff = [key for key, v in rule_of(r).items() if v != first[key]]
+        if diff:
+            raise ValueError(f"pool: result {i} differs from result 0 in {diff}; only runs of one rule pool")
+    first = results[0]
+    seen: set[int] = set()
+    splits: dict[str, dict] = {}
+    for r in results:
+        for split, v in r["splits"].items():
+            for oid, o in v.get("per_object", {}).items():
+                eps = o.get("episodes_detail", [])
+                dup = seen & {int(e["seed"]) for e in eps}
+                if dup:
+                    raise ValueError(f"pool: {split}/{oid} repeats episode seeds {sorted(dup)[:3]}")
+                seen |= {int(e["seed"]) for e in eps}
+                per = splits.setdefault(split, {"per_object": {}})["per_object"]
+                per.setdefault(oid, {"episodes_detail": []})["episodes_detail"] += eps
+    out = replay({**first, "splits": splits})
+    out.pop("replay")
+    out.update(seed=[r.get("seed") for r in results], pooled=len(results))
+    return out
+
+
 def margin_sweep(result: dict, margins: Sequence[float] = (0.0, 0.05, 0.1, 0.2, 0.3)) -> dict[str, dict]:
     """Predictor success per split if `choose` had used each margin (`replay`): {split: {margin: success}}.
 
