@@ -340,7 +340,7 @@ def evaluate_selection(
                 )  # fmt: skip
                 per_object[oid] = {**_rates(rows), "episodes_detail": details}
                 split_rows += rows
-                log.info("%s/%s: %s", split, oid, per_object[oid])
+                log.info("%s/%s: %s", split, oid, {r: round(per_object[oid][r], 3) for r in RATES})
             out["splits"][split] = {**_rates(split_rows), "per_object": per_object}
     finally:
         if env is not None:
