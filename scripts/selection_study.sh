@@ -9,8 +9,8 @@
 #      replays each member alone and the first 6 candidates from the same episodes;
 #   4. the report (the new selection tables land beside the demo's).
 # Usage: scripts/selection_study.sh [--smoke] [--demo DIR]
-#   default  ~55 min on this 2-core CPU, from its parts measured alone or in pairs: record 13 min, train 10 min,
-#            test ~31 min (two selection runs at once, 28-31 min each)
+#   default  45 min on this 2-core CPU ("[study] done in 2682 s": record 561 s, train 561 s, test 1552 s with
+#            the two selection runs at once, report 8 s)
 #   --smoke  a few minutes on runs/demo-smoke (CI runs it after the smoke demo)
 set -euo pipefail
 cd "$(dirname "$0")/.."
