@@ -385,14 +385,14 @@ def _details(r: SelectionResult, n: int) -> list[dict]:
     for j in range(n):
         d = {
             "seed": int(r.seeds[j]),
-            "probability": [round(float(x), 4) for x in r.probability[j]],
+            "probability": [round(float(x), 6) for x in r.probability[j]],
             "label": [int(x) for x in r.label[j]],
             "valid": r.valid[j].tolist(),
             "reason": list(r.reject_reason[j]),
             "chosen": int(r.chosen[j]),
         }
         if r.member_probability is not None:
-            d["member_probability"] = [[round(float(x), 4) for x in m] for m in r.member_probability[j]]
+            d["member_probability"] = [[round(float(x), 6) for x in m] for m in r.member_probability[j]]
         out.append(d)
     return out
 
@@ -403,7 +403,7 @@ def episode_details(split: dict) -> list[dict]:
 
 
 def _from_details(
-    details: list[dict], object_id: str, k: int, member: int | None, margin: float, skip: tuple[str, ...]
+    details: list[dict], object_id: str, k: int | None, member: int | None, margin: float, skip: tuple[str, ...]
 ) -> SelectionResult:
     """The `SelectionResult` (no poses, images or timings) of recorded episodes, choosing again among their first
     `k` candidates by `member`'s probabilities (None: the run's own) under `margin` and `skip`."""
@@ -455,7 +455,7 @@ def replay(
     left out. Replaying the test episodes with settings chosen on them is a diagnostic, not a way to tune them.
     """
     rule = {
-        "k": int(k if k is not None else result.get("k", 0) or 0),
+        "k": result.get("k") if k is None else int(k),  # None (an older result without k): all candidates
         "member": member,
         "margin": float(result.get("margin", 0.0) if margin is None else margin),
         "skip_reasons": list(check_skip_reasons(result.get("skip_reasons") if skip_reasons is None else skip_reasons)),
@@ -472,9 +472,10 @@ def replay(
             eps = o.get("episodes_detail", [])
             if not eps:
                 raise ValueError(f"replay: {split}/{oid} has no episodes_detail")
-            r = _from_details(eps, oid, rule["k"] or len(eps[0]["label"]), member, rule["margin"], tuple(rule["skip_reasons"]))
-            per_object[oid] = {**_rates(_rows(r, len(eps))), "episodes_detail": _details(r, len(eps))}
-            rows += _rows(r, len(eps))
+            r = _from_details(eps, oid, rule["k"], member, rule["margin"], tuple(rule["skip_reasons"]))
+            obj_rows = _rows(r, len(eps))
+            per_object[oid] = {**_rates(obj_rows), "episodes_detail": _details(r, len(eps))}
+            rows += obj_rows
         out["splits"][split] = {**_rates(rows), "per_object": per_object}
     if member is not None and isinstance(result.get("checkpoint"), list):  # member checked against the details
         out["checkpoint"] = result["checkpoint"][member]
@@ -497,12 +498,11 @@ def pool(results: Sequence[dict]) -> dict:
     Episodes with the same seed in two results would be counted twice: that raises."""
     if not results:
         raise ValueError("pool: no results")
-    first = rule_of(results[0])
+    rule = rule_of(results[0])
     for i, r in enumerate(results[1:], 1):
-        diff = [key for key, v in rule_of(r).items() if v != first[key]]
+        diff = [key for key, v in rule_of(r).items() if v != rule[key]]
         if diff:
             raise ValueError(f"pool: result {i} differs from result 0 in {diff}; only runs of one rule pool")
-    first = results[0]
     seen: set[int] = set()
     splits: dict[str, dict] = {}
     for r in results:
@@ -515,7 +515,7 @@ def pool(results: Sequence[dict]) -> dict:
                 seen |= {int(e["seed"]) for e in eps}
                 per = splits.setdefault(split, {"per_object": {}})["per_object"]
                 per.setdefault(oid, {"episodes_detail": []})["episodes_detail"] += eps
-    out = replay({**first, "splits": splits})
+    out = replay({**results[0], "splits": splits})
     out.pop("replay")
     out.update(seed=[r.get("seed") for r in results], pooled=len(results))
     return out
