@@ -273,11 +273,9 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
             interval = gain_interval(s)
             also = ", ".join(also_chooses(s.get("skip_reasons"))) or "–"
             for split, v in s["splits"].items():
-                ci = "{:+.1f} to {:+.1f}".format(*(100 * x for x in interval[split])) if split in interval else "–"
                 extra = " | ".join(_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))
                 md.append(f"| {name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {also} | {v['episodes']} | "
-                          f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
-                          f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {ci} | {extra} |\n")
+                          f"{_gain_cells(v, interval.get(split))} | {extra} |\n")
         if pooled:
             md.append("\n*pooled*: the runs of one rule (same predictor, K, margin, candidates and first-choice noise) "
                       "on different episode seeds, counted as one set of episodes.\n")
@@ -303,6 +301,13 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
     (out / "report.md").write_text("".join(md))
     log.info("report written to %s", out / "report.md")
     return out / "report.md"
+
+
+def _gain_cells(v: dict, interval: tuple[float, float] | None) -> str:
+    """Markdown cells "planner | predictor | gain (pp) | gain 95 % CI" of one split of a selection result."""
+    ci = "–" if interval is None else "{:+.1f} to {:+.1f}".format(*(100 * x for x in interval))
+    return (f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
+            f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {ci}")
 
 
 def _member_name(checkpoint: str) -> str:
@@ -334,11 +339,8 @@ def _member_replays(results: list[tuple[Path, dict]]) -> list[str]:
                 r = replay(s, k=k, member=member)
                 interval = gain_interval(r)
                 for split, v in r["splits"].items():
-                    ci = "{:+.1f} to {:+.1f}".format(*(100 * x for x in interval[split]))
                     md.append(f"| {p.parent.name} | {split} | {name} | {k} | {v['episodes']} | "
-                              f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
-                              f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {ci} | "
-                              f"{_pct(v['oracle_success'])} |\n")
+                              f"{_gain_cells(v, interval[split])} | {_pct(v['oracle_success'])} |\n")
     return md
 
 
