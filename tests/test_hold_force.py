@@ -92,3 +92,22 @@ def test_servo_step_is_clamped():
     w = torch.tensor([0.05])
     new_w, _ = _squeeze_servo(_Pads([[0.0, 0.0]]), _Cmd(), cfg, w, torch.tensor([20.0]))
     assert float(w - new_w) == pytest.approx(cfg.force_servo_max_step)
+
+
+def test_with_a_drawn_hold_the_validity_rule_is_judged_at_the_close_only():
+    from maniskill_tactile import keys
+    from maniskill_tactile.grasp.episode import _reject_reasons
+
+    cfg = EpisodeConfig(hold_force_dist=HoldForce("log_uniform", 0.4, 12.0))
+    # capture-time forces: a light hold let the object lean onto the right pad (left ~0 N) in attempt 0
+    capture = {keys.PAD_FORCES: torch.tensor([[0.0, 1.6], [2.5, 2.5], [0.0, 0.0], [2.4, 2.6]])}
+    reached = torch.tensor([True, False, False, True])
+    close_forces = torch.tensor([[2.1, 2.3], [2.5, 0.1], [0.0, 0.0], [2.2, 2.0]])
+    deformed = torch.tensor([[400, 380], [300, 0], [0, 0], [400, 50]])
+    unstable = disturbed = torch.zeros(4, dtype=torch.bool)
+    reasons = _reject_reasons(cfg, capture, unstable, disturbed, reached, deformed, close_forces)
+    # 0: valid at the close -> kept, whatever the pads read after it; 1: one pad short of 2 N at the close;
+    # 2: neither pad touched at the close; 3: a print of < 100 px at the close
+    assert reasons == ["", keys.REJECT_ONE_FINGER, keys.REJECT_MISSED, keys.REJECT_NO_TACTILE]
+    # without the close's readings (the fixed 2.5 N servo) the capture decides: attempt 0 is then one finger
+    assert _reject_reasons(cfg, capture, unstable, disturbed, close_deformed=deformed)[0] == keys.REJECT_ONE_FINGER

@@ -26,12 +26,19 @@ def test_derived_urdf_has_digit_pads_and_no_rubber_tip(tmp_path, monkeypatch):
         assert links[finger].find("visual/geometry/mesh") is None  # the tip-bearing mesh is gone
         pad = _boxes(links[f"{finger}_pad"], "collision")
         gel = [s for s in pad if np.isclose(s[1], digit_urdf.GEL_THICKNESS)]
-        assert gel and np.allclose([gel[0][0], gel[0][2]], [0.020, 0.030])
+        assert gel and np.allclose([gel[0][0], gel[0][2]], [0.020, 0.0266667], atol=1e-6)  # the imaged 20 x 26.7 mm
     for mesh in root.iter("mesh"):
         assert Path(mesh.get("filename")).is_absolute() and Path(mesh.get("filename")).is_file()
     srdf = ET.parse(path.with_suffix(".srdf")).getroot()
     pairs = {(d.get("link1"), d.get("link2")) for d in srdf.findall("disable_collisions")}
     assert ("panda_leftfinger", "panda_leftfinger_pad") in pairs
+
+
+def test_the_lowest_tcp_keeps_the_pads_lower_edge_2mm_above_the_table():
+    from maniskill_tactile.grasp.planner import MIN_TCP_Z, PAD_HALF_HEIGHT
+
+    assert PAD_HALF_HEIGHT == pytest.approx(digit_urdf.PAD_HEIGHT / 2)
+    assert MIN_TCP_Z - digit_urdf.PAD_HEIGHT / 2 == pytest.approx(0.002)
 
 
 def test_gel_face_is_on_the_pad_frame_plane():

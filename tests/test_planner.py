@@ -77,6 +77,26 @@ def test_perturbation_is_seeded_per_attempt():
     assert (a.center[:, 2] >= p.min_tcp_z).all()
 
 
+def test_perturbed_pads_never_rise_above_a_low_objects_top():
+    from maniskill_tactile.grasp.planner import MIN_TCP_Z, PAD_HALF_HEIGHT
+
+    n = 400
+    low = Grasp(torch.tensor([[0.0, 0.0, MIN_TCP_Z]]).repeat(n, 1), torch.zeros(n), torch.full((n,), 0.010),
+                torch.full((n,), 0.05), torch.ones(n))
+    tall = Grasp(torch.tensor([[0.0, 0.0, 0.08]]).repeat(n, 1), torch.zeros(n), torch.full((n,), 0.10),
+                 torch.full((n,), 0.05), torch.ones(n))
+    p = GraspPerturbation(height_std=0.005)
+    z_low = p.apply(low, list(range(n))).center[:, 2]
+    # the pad's lower edge stays min_overlap below the 10 mm top, and some draws were capped there
+    lower_edge = z_low - PAD_HALF_HEIGHT
+    assert (lower_edge <= 0.010 - p.min_overlap + 1e-7).all()
+    assert (lower_edge > 0.010 - p.min_overlap - 1e-7).sum() > 0.05 * n
+    # on a tall object the cap is far above every draw: the plain Gaussian noise (seeded as before)
+    z_tall = p.apply(tall, list(range(n))).center[:, 2]
+    uncapped = GraspPerturbation(height_std=0.005, min_overlap=-1.0).apply(tall, list(range(n))).center[:, 2]
+    assert torch.equal(z_tall, uncapped)
+
+
 def test_ggcnn_maps_have_the_input_shape():
     net = GGCNN()
     outs = net(torch.randn(2, 1, 300, 300))

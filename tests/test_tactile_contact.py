@@ -1,6 +1,6 @@
 """The gel images what physics touches: the ray caster sees the collision hulls (not the visual mesh), and a pad
 pressed at 2 N on its imaged face prints (`TactileSensor.imaged_forces`: the force that presses where the sensor
-looks, not on the pad's fingertip strip, edges or end face)."""
+looks, not on the pad's edges or end face; the image spans the whole gel face)."""
 
 from __future__ import annotations
 
@@ -89,17 +89,21 @@ def test_the_imaged_force_is_the_whole_pad_force_when_the_contact_is_in_the_imag
     assert pixels >= CFG.min_deformed_pixels
 
 
-def test_a_contact_on_the_fingertip_strip_outside_the_image_is_not_imaged_force(probe):
+def test_the_image_covers_the_whole_gel_so_a_contact_on_its_fingertip_end_prints(probe):
     cfg = probe.tactile.cfg
-    half_image = cfg.height * cfg.pixel_size / 2  # 13.3 mm; the gel runs to 15 mm
-    # the box's lower face ends 1 mm before the gel's fingertip end: it touches only the strip the image misses
-    gel_end = cfg.gel_height / 2
-    along = gel_end - 0.001 + 0.02  # the box's half height is 20 mm (pad z)
-    assert gel_end - 0.001 > half_image + cfg.pixel_size
+    assert cfg.pixel_size * cfg.height == pytest.approx(cfg.gel_height)
+    assert cfg.pixel_size * cfg.width == pytest.approx(cfg.gel_width)
+    # the box's lower face ends 1 mm before the gel's fingertip end: it presses only the gel's last millimetre
+    # (where TACTO's 30 mm gel had an unseen 1.7 mm strip), over the pad's whole width (the box is 20 mm wide)
+    strip = 0.001
+    along = cfg.gel_height / 2 - strip + 0.02  # the box's half height is 20 mm (pad z)
     whole, imaged, pixels = press(probe, along=along)
-    assert whole > 0.5, "the strip contact should press the pad"
-    assert imaged == pytest.approx(0.0, abs=1e-6)
-    assert pixels == 0
+    assert whole > 0.5, "the box should press the pad"
+    assert imaged == pytest.approx(whole, rel=1e-4)
+    # a flat face: a uniform patch of the rows within 1 mm of the end, all columns
+    rows = strip / cfg.pixel_size  # 6
+    assert abs(pixels - rows * cfg.width) <= cfg.width, pixels
+    assert pixels >= CFG.min_deformed_pixels
 
 
 @pytest.mark.shared_data

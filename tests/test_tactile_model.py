@@ -388,7 +388,13 @@ def test_config_validation_names_the_field(kwargs, field):
 def test_config_defaults_are_tactos_digit():
     cfg = TactileSensorConfig()
     assert (cfg.height, cfg.width) == (160, 120)
-    assert (cfg.gel_width, cfg.gel_height) == (0.020, 0.030)
+    assert cfg.gel_width == 0.020 and cfg.gel_height == pytest.approx(0.0267, abs=1e-4)
     assert cfg.light_angles == (30.0, 150.0, 270.0) and cfg.noise_sigma == 7.0
+    # square pixels spanning the whole gel face, TACTO's image over panda_digit's pad
     assert cfg.pixel_size * cfg.width == pytest.approx(cfg.gel_width)
-    assert cfg.pixel_size * cfg.height <= cfg.gel_height
+    assert cfg.pixel_size * cfg.height == pytest.approx(cfg.gel_height)
+
+
+def test_a_gel_taller_than_the_image_warns_of_its_unseen_strips():
+    with pytest.warns(UserWarning, match="1.7 mm strips"):
+        TactileSensorConfig(gel_height=0.030)

@@ -4,7 +4,8 @@ Changes to ``panda_v2.urdf``:
 - every mesh path is made absolute (the derived file lives in a cache directory);
 - on each finger the rubber-tip collision box (17.5 x 15.2 x 18.5 mm) is removed and the finger's visual mesh,
   which includes that tip, is replaced by boxes matching the remaining collision boxes;
-- the (empty) ``panda_*finger_pad`` links get a DIGIT-sized gel box (20 mm wide x 30 mm tall x 5 mm) whose outer
+- the (empty) ``panda_*finger_pad`` links get a DIGIT-sized gel box (20 mm wide x 26.7 mm tall x 5 mm,
+  exactly the tactile image's footprint) whose outer
   face lies in the pad link's x-z plane (where the stock tip's face was), plus a housing box behind it that fills
   the rest of the old tip's depth. The pad keeps the tip's collision role, so grasps happen on the gel.
 - the gel's *visual* box is recessed a little behind the collision surface: the tactile camera sits inside the gel
@@ -27,10 +28,12 @@ from mani_skill import PACKAGE_ASSET_DIR
 log = logging.getLogger(__name__)
 
 SOURCE_URDF = Path(PACKAGE_ASSET_DIR) / "robots" / "panda" / "panda_v2.urdf"
-DERIVATION_VERSION = "1"  # bump when the derivation below changes, so stale cache files are not reused
+DERIVATION_VERSION = "2"  # bump when the derivation below changes, so stale cache files are not reused
 
 PAD_WIDTH = 0.020  # TACTO DIGIT gel: 20 mm wide (pad x)
-PAD_HEIGHT = 0.030  # ... and 30 mm tall (pad z, along the finger)
+PAD_HEIGHT = 0.080 / 3  # ... and 26.7 mm tall (pad z, along the finger): the 160-row image at the 1/6 mm pixels that
+# span the width, so the tactile camera sees the whole gel face and nothing presses the gel where it cannot see
+# (TACTO's 30 mm left a 1.7 mm fingertip strip unseen, on which thin objects lying flat printed nothing)
 GEL_THICKNESS = 0.005
 TIP_DEPTH = 0.0152  # depth of the stock rubber tip (pad y); the housing fills it behind the gel
 GEL_VISUAL_RECESS = 0.0035  # visual gel face lies this far behind the collision face (> camera offset)

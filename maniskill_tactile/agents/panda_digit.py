@@ -22,7 +22,7 @@ _PAD_MATERIAL = dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1)
 
 @register_agent()
 class PandaDigit(Panda):
-    """Franka Panda whose fingertips are DIGIT gel pads (20 mm x 30 mm), with pad-level force and width queries."""
+    """Franka Panda whose fingertips are DIGIT gel pads (20 mm x 26.7 mm), with pad-level force and width queries."""
 
     uid = "panda_digit"
     urdf_config = dict(

@@ -235,6 +235,7 @@ class GraspExecution:
     squeeze_servo: bool = False  # the hold is the HoldForce servo (capped squeeze), not the legacy `_servo`
     close_reached: torch.Tensor | None = None  # [B] bool, both pads reached force_threshold during the close
     close_deformed: torch.Tensor | None = None  # [B,2] deformed pixels per pad at the end of the close (HoldForce)
+    close_forces: torch.Tensor | None = None  # [B,2] N, pad forces at the end of the close (HoldForce)
 
 
 def reset_episode(env, seeds: list[int]) -> Commander:
@@ -336,12 +337,13 @@ def execute_grasp(
         target = torch.where(holding, hold_w, target - cfg.close_speed * dt)
         step(cmd.action(grasp_q, target))
     hold_w = torch.where(holding, hold_w, target)  # timed out: servo from where the close got to
-    close_deformed = None
+    close_deformed = close_forces = None
     if squeeze:
         # the paper judges its tactile rule at the 2 N close; the drawn hold may relax below it (a flat face at
         # 1 N spreads < 0.1 mm over the pad), so the rule reads a tactile-only capture here and the sample is
         # captured at the hold force below
-        close_deformed = _deformed_pixels(cfg, base.tactile.capture(base.pad_forces(), base.obj))
+        close_forces = base.pad_forces()
+        close_deformed = _deformed_pixels(cfg, base.tactile.capture(close_forces, base.obj))
     timings["close"] = timings.get("close", 0.0) + time.perf_counter() - t
 
     # --- sense: let the hold settle, then the one capture of the attempt
@@ -365,7 +367,7 @@ def execute_grasp(
     timings["sense"] = timings.get("sense", 0.0) + time.perf_counter() - t
     return GraspExecution(
         grasp, data, width, obj_pose, grasp_q, hold_w, unstable, disturbed, cmd, hold_force, squeeze, reached,
-        close_deformed,
+        close_deformed, close_forces,
     )
 
 
@@ -508,12 +510,16 @@ def sensed_disturbance(before, after, config: EpisodeConfig | None = None) -> to
 def reject_reasons(ex: GraspExecution, config: EpisodeConfig | None = None) -> list[str]:
     """The paper's validity rule for an executed grasp: "" = kept, else one of keys.REJECT_* per attempt.
 
-    With a per-attempt hold force (`hold_force_dist`) the 2 N rule is judged where the paper applies it, at the end
-    of the close, since the hold may then relax below 2 N; at the capture each pad must still touch."""
+    With a per-attempt hold force (`hold_force_dist`) the whole rule (missed, one finger, tactile signal) is judged
+    where the paper applies it, at the end of the 2 N close; what the drawn hold does after it is the grasp's
+    outcome, not a reason to drop the attempt. A light hold can let a heavy object lean onto one pad, which then
+    reads ~0 N at the capture: that attempt is a low-force failure the dataset needs, and a capture-time touch test
+    had dropped 75 of the mustard stand-in's 140 attempts (and 13-17 of the scissors', clamp's and wood block's)
+    as `one_finger`, mostly at holds below 2 N."""
     if not ex.squeeze_servo:
         return _reject_reasons(config or EpisodeConfig(), ex.data, ex.unstable, ex.disturbed)
     return _reject_reasons(config or EpisodeConfig(), ex.data, ex.unstable, ex.disturbed, ex.close_reached,
-                           ex.close_deformed)  # fmt: skip
+                           ex.close_deformed, ex.close_forces)  # fmt: skip
 
 
 def episode_sample(env, seeds: list[int], ex: GraspExecution, label: torch.Tensor) -> dict[str, np.ndarray]:
@@ -564,20 +570,22 @@ def _deformed_pixels(cfg: EpisodeConfig, tactile: dict) -> torch.Tensor:
 
 
 def _reject_reasons(cfg: EpisodeConfig, data: dict, unstable, disturbed, close_reached=None,
-                    close_deformed=None) -> list[str]:  # fmt: skip
+                    close_deformed=None, close_forces=None) -> list[str]:  # fmt: skip
     """The paper's validity rule, one reason per rejected attempt, checked in this order. ``close_reached`` [B]
-    (both pads reached the threshold during the close) and ``close_deformed`` [B,2] (the prints then) replace the
-    capture-time force threshold and prints when given; each pad must still touch at the capture."""
+    (both pads reached the threshold during the close), ``close_deformed`` [B,2] (the prints then) and
+    ``close_forces`` [B,2] (the pad forces then) replace the capture-time forces and prints when given."""
     forces = data[keys.PAD_FORCES]
     if close_reached is None:
         one_finger = (forces < cfg.force_threshold).any(1)
+        touched = forces
     else:
-        one_finger = ~close_reached.to(forces.device) | (forces < cfg.touch_force).any(1)
+        one_finger = ~close_reached.to(forces.device)
+        touched = forces if close_forces is None else close_forces.to(forces.device)
     deformed = _deformed_pixels(cfg, data) if close_deformed is None else close_deformed.to(forces.device)
     checks = [
         (keys.REJECT_UNSTABLE, unstable | ~torch.isfinite(forces).all(1)),
         (keys.REJECT_DISTURBED, disturbed),
-        (keys.REJECT_MISSED, (forces < cfg.touch_force).all(1)),
+        (keys.REJECT_MISSED, (touched < cfg.touch_force).all(1)),
         (keys.REJECT_ONE_FINGER, one_finger),
         (keys.REJECT_NO_TACTILE, (deformed < cfg.min_deformed_pixels).any(1)),
     ]

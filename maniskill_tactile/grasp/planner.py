@@ -17,9 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-MIN_TCP_Z = 0.017
-"""Lowest TCP height, m: the pad is 30 mm tall and centred on the TCP, so its lower edge stays 2 mm above the table
-(at 0.02 a spoon or scissors lying flat touched only the gel's bottom 3 mm and mostly slipped under the pads)."""
+PAD_HALF_HEIGHT = 0.040 / 3
+"""Half the height of ``panda_digit``'s gel pad (26.7 mm, all of it imaged), which is centred on the TCP, m
+(tests/test_panda_digit.py checks it against the pad)."""
+MIN_TCP_Z = 0.002 + PAD_HALF_HEIGHT
+"""Lowest TCP height, m: the pad's lower edge stays 2 mm above the table (with the TCP 3 mm higher a spoon or scissors
+lying flat touched only the gel's bottom 3 mm and mostly slipped under the pads)."""
 
 
 @dataclass
@@ -164,6 +167,11 @@ class GraspPerturbation:
     height_std: float = 0.005  # m, on the TCP z
     seed: int = 0
     min_tcp_z: float = MIN_TCP_Z
+    min_overlap: float = 0.004
+    """m: the perturbed pads still reach this far below the object's top (``Grasp.height``). Without it a 10 mm high
+    object lying flat (scissors at scale 0.7) had 4 of 16 attempts raised above it by the height noise: the fingers
+    closed over the object and the attempt was only a rejected `missed`. It binds for objects lower than ~2.5 cm
+    (planned TCP z = top - 2 cm elsewhere, so the noise would need +5 sigma)."""
 
     def apply(self, grasp: Grasp, attempt_seeds: list[int]) -> Grasp:
         noise = np.stack(
@@ -172,7 +180,9 @@ class GraspPerturbation:
         noise = torch.as_tensor(noise, dtype=grasp.center.dtype, device=grasp.center.device)
         center = grasp.center.clone()
         center[:, :2] += self.position_std * noise[:, :2]
-        center[:, 2] = (center[:, 2] + self.height_std * noise[:, 3]).clamp(min=self.min_tcp_z)
+        highest = grasp.height.to(center.dtype) + PAD_HALF_HEIGHT - self.min_overlap
+        z = torch.minimum(center[:, 2] + self.height_std * noise[:, 3], torch.maximum(highest, center[:, 2]))
+        center[:, 2] = z.clamp(min=self.min_tcp_z)
         return Grasp(
             center, wrap_yaw(grasp.yaw + self.yaw_std * noise[:, 2]), grasp.height, grasp.width, grasp.quality
         )

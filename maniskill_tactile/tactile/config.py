@@ -11,7 +11,10 @@ force-only calibration (``gel_compliance``) stays available as ``gel_model="tact
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
+
+from maniskill_tactile.agents.digit_urdf import PAD_HEIGHT, PAD_WIDTH
 
 BACKENDS = ("camera", "raycast")
 GEL_MODELS = ("pressure", "tacto")
@@ -25,10 +28,13 @@ class TactileSensorConfig:
     """image rows (along the gel's 30 mm tall axis, row 0 at the fingertip end)"""
     width: int = 120
     """image columns (along the gel's 20 mm wide axis)"""
-    gel_width: float = 0.020
-    """gel pad width (m); the image spans the full width"""
-    gel_height: float = 0.030
-    """gel pad height (m); the image spans the central height * pixel_size of it (square pixels)"""
+    gel_width: float = PAD_WIDTH
+    """gel pad width (m), ``panda_digit``'s 20 mm; the image spans the full width"""
+    gel_height: float = PAD_HEIGHT
+    """gel pad height (m), ``panda_digit``'s 26.7 mm: with square pixels the 160 rows span exactly this, so the
+    image covers the whole gel face. (TACTO's DIGIT gel is 30 mm tall; its 160 x 120 image then misses a 1.7 mm
+    strip at each end, where a thin object lying flat pressed the pad at >= 2 N and printed nothing.) A gel taller
+    than the image warns"""
     gel_thickness: float = 0.005
     """thickness of the gel box on the pad (m), as in ``panda_digit``; bounds camera_offset and max_indentation, and
     sets the pressure model's stiffness (gel_modulus / gel_thickness)"""
@@ -120,6 +126,12 @@ class TactileSensorConfig:
             )
         if not 0 < self.light_elevation < 90:
             raise ValueError(f"TactileSensorConfig.light_elevation must be in (0, 90), got {self.light_elevation}")
+        unseen = self.gel_height - self.pixel_size * self.height
+        if unseen > 1e-6:
+            warnings.warn(
+                f"TactileSensorConfig: the {self.height}-row image spans {self.pixel_size * self.height * 1000:.1f} "
+                f"of the gel's {self.gel_height * 1000:.1f} mm height; contacts on the {unseen / 2 * 1000:.1f} mm "
+                "strips at its ends press the pad but print nothing", stacklevel=3)
         if self.backend not in BACKENDS:
             raise ValueError(f"TactileSensorConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
 

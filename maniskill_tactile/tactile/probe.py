@@ -79,6 +79,9 @@ class TactileProbeEnv(BaseEnv):
         # TableSceneBuilder would silently skip an unknown robot uid; reset panda_digit ourselves
         qpos = torch.as_tensor(GRASP_QPOS, dtype=torch.float32).repeat(len(env_idx), 1)
         self.agent.reset(qpos)
+        # hold the arm where it is: the joint drives' targets would otherwise stay at 0, and a bare scene.step()
+        # moved the pads ~20 mm per step, so contacts came from one pad pose and the pad's frame from another
+        self.agent.robot.set_joint_drive_targets(qpos, self.agent.robot.get_active_joints())
         self.agent.robot.set_pose(sapien.Pose(p=[-0.45, 0, 0]))
 
     def place_against_pad(self, side: int, distance: float, offset=(0.0, 0.0), rotation=None):
