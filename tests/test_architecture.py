@@ -22,11 +22,11 @@ FLOORS = {
     "envs": 3,
     "grasp_selection": 2,
     "collect": 4,
-    "objects.check": 4,
+    "objects.check": 5,
     "lightning_module": 5,
 }
 # commands that live beside the library part they check but drive the simulator: their own part, on a floor above
-# what they run (python -m maniskill_tactile.objects.check builds envs and runs grasp episodes)
+# what they run (python -m maniskill_tactile.objects.check runs the collection's own attempt backend)
 COMMANDS = {"maniskill_tactile.objects.check": "objects.check"}
 
 

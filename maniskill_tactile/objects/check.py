@@ -6,12 +6,13 @@ YCB object folder (``<id>/`` or ``<id>/google_16k/``), a folder holding such fil
 pose, the convex decomposition's error, the fit in the gripper, and ``--attempts`` trial grasps with their kept share
 and rejection reasons, as a table (rich) and a picture (``--png``).
 
-The trials are the first attempts a collection would make at that scale (same seeds: ``derive_seed(seed, "collect",
-object, scale, i)``, same planner, perturbation and episode), so a collection's first ``--attempts`` attempts give
-the same outcomes.
+The trials are the first attempts a collection would make at that scale: they run through the collection's own
+attempt backend, built from the packaged ``collect`` config (``--collect-override KEY=VALUE`` as given to the
+collection), with its seeds (``derive_seed(seed, "collect", object, scale, i)``) and in its chunks, each in a fresh
+env. So a collection's first ``--attempts`` attempts at that scale record the same outcomes, attempt by attempt.
 
-This module is a command: it stands above the simulator parts it drives (``envs``, ``grasp``), see
-docs/architecture.md.
+This module is a command: it stands above the collection whose backend it runs (floor 5, see
+docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -27,15 +28,15 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from hydra import compose, initialize_config_dir
 from matplotlib.figure import Figure  # no pyplot: a file, never a window
+from omegaconf import OmegaConf
 from rich.console import Console
 from rich.table import Table
 from tqdm import tqdm
 
-from maniskill_tactile import keys
-from maniskill_tactile.envs.factory import make_env
-from maniskill_tactile.grasp.episode import run_grasp_episode
-from maniskill_tactile.grasp.planner import AnalyticPlanner, GraspPerturbation
+from maniskill_tactile import CONFIG_DIR, keys
+from maniskill_tactile.collect.backends import make_backend
 from maniskill_tactile.objects import builder
 from maniskill_tactile.objects import processing as proc
 from maniskill_tactile.objects.catalog import CATALOG, get_spec
@@ -166,21 +167,37 @@ def static_checks(t: Target, scale: float | None, max_opening: float | None) -> 
     return res
 
 
-def trial_grasps(res: CheckResult, attempts: int, seed: int) -> None:
-    """``attempts`` grasps as a collection makes them at ``res.scale``; fills ``res.outcomes``."""
+def collection_attempt_config(overrides: list[str] | tuple[str, ...] = ()) -> tuple[dict, int, int]:
+    """The collection's own attempt settings: (``attempt`` node, ``collection.chunk_size``, ``seed``) of the packaged
+    ``collect`` config with Hydra ``overrides`` (e.g. ``planner=grconvnet``), resolved."""
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
+        cfg = compose("collect", overrides=list(overrides))
+    return OmegaConf.to_container(cfg.attempt, resolve=True), int(cfg.collection.chunk_size), int(cfg.seed)
+
+
+def trial_grasps(res: CheckResult, attempts: int, seed: int | None = None, overrides: tuple[str, ...] = ()) -> None:
+    """``attempts`` grasps exactly as a collection makes them at ``res.scale``; fills ``res.outcomes``.
+
+    The attempts run through the collection's own backend (`make_backend` on the ``collect`` config's ``attempt``
+    node: env, planner, perturbation, episode config with its hold-force distribution), with the collection's
+    seeds and in its chunks of ``collection.chunk_size`` attempts, each in a fresh env. So a collection of the
+    object at this scale with the same seed and overrides records the same outcome for every one of its first
+    ``attempts`` attempts (tests/test_objects_check_sim.py)."""
     t = res.target
-    env = make_env(t.object_id, res.scale, mesh_source=t.source, ycb_root=t.ycb_root, obs_mode="none",
-                   control_mode="pd_joint_pos", tactile=dict(backend="raycast"))
-    planner, perturbation = AnalyticPlanner(), GraspPerturbation()
+    attempt_cfg, chunk, cfg_seed = collection_attempt_config(overrides)
+    seed = cfg_seed if seed is None else seed
+    backend = make_backend(dict(attempt_cfg, mesh_source=t.source, ycb_root=t.ycb_root))
     try:
-        for i in tqdm(range(attempts), desc=t.label, leave=False):
-            s = derive_seed(seed, "collect", t.object_id, res.scale, i)
-            r = run_grasp_episode(env, [s], planner, perturbation)
-            reason = r.reject_reason[0] or "kept"
-            res.outcomes[reason] += 1
-            res.successes += int(reason == "kept" and bool(r.label[0]))
+        with tqdm(total=attempts, desc=t.label, leave=False, unit="att") as bar:
+            for a in range(0, attempts, chunk):
+                ids = range(a, min(a + chunk, attempts))
+                r = backend.run(t.object_id, res.scale, [derive_seed(seed, "collect", t.object_id, res.scale, i) for i in ids])
+                for reason, label in zip(r.reject_reason, np.asarray(r.label, dtype=bool), strict=True):
+                    res.outcomes[reason or "kept"] += 1
+                    res.successes += int(not reason and label)
+                bar.update(len(ids))
     finally:
-        env.close()
+        backend.close()
 
 
 # ----------------------------------------------------------------------------------------------------- report
@@ -240,7 +257,10 @@ def main(argv: list[str] | None = None) -> list[CheckResult]:
     p.add_argument("paths", nargs="+", help="mesh files, YCB object folders, YCB roots, proxy:<id>, proxy:all")
     p.add_argument("--attempts", type=int, default=16, help="trial grasps per object (0 = static checks only)")
     p.add_argument("--scale", type=float, default=None, help="default: each object's catalog default_scale")
-    p.add_argument("--seed", type=int, default=0, help="base seed, as a collection's `seed`")
+    p.add_argument("--seed", type=int, default=None, help="base seed, as a collection's `seed` (default: its config's)")
+    p.add_argument("--collect-override", action="append", default=[], metavar="KEY=VALUE",
+                   help="a Hydra override of the collect config the trials run with, as given to a collection "
+                        "(e.g. planner=grconvnet, attempt.episode_config.hold_force_dist.low=1); repeatable")
     p.add_argument("--max-opening", type=float, default=None, help="gripper opening (m); default panda_digit's")
     p.add_argument("--png", type=Path, default=Path("mesh_check.png"), help="where the picture goes")
     args = p.parse_args(argv)
@@ -253,7 +273,7 @@ def main(argv: list[str] | None = None) -> list[CheckResult]:
         for t in tqdm(targets, desc="objects"):
             res = static_checks(t, args.scale, args.max_opening)
             if not res.error and res.fits and args.attempts > 0:
-                trial_grasps(res, args.attempts, args.seed)
+                trial_grasps(res, args.attempts, args.seed, tuple(args.collect_override))
             results.append(res)
     console.print(table(results))
     picture(results, args.png)
