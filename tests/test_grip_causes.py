@@ -1,0 +1,35 @@
+"""scripts/grip_causes.py: the lever arm of the centre of mass and the one-parameter force / mass rule."""
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "grip_causes.py"
+spec = importlib.util.spec_from_file_location("grip_causes", SCRIPT)
+gc = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(gc)
+
+
+def test_lever_arm_is_the_horizontal_distance_from_the_com_to_the_closing_line():
+    identity = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    grasp = np.array([0.0, 0.0, 0.05, 0.0, 0.05, 1.0])  # closing along world x through the origin
+    assert gc.lever_arm(grasp, identity, np.array([0.03, 0.0, 0.02])) == pytest.approx(0.0)  # on the line
+    assert gc.lever_arm(grasp, identity, np.array([0.03, 0.012, 0.02])) == pytest.approx(0.012)
+    # the object turned 90 degrees about z: its local x offset now lies across the closing line
+    turned = np.array([0.0, 0.0, 0.0, math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)])
+    assert gc.lever_arm(grasp, turned, np.array([0.02, 0.0, 0.0])) == pytest.approx(0.02)
+    # a grasp at yaw 90 degrees closes along y: an x offset is its full lever arm
+    along_y = np.array([0.0, 0.0, 0.05, math.pi / 2, 0.05, 1.0])
+    assert gc.lever_arm(along_y, identity, np.array([0.015, 0.03, 0.0])) == pytest.approx(0.015)
+
+
+def test_force_per_mass_threshold_separates_a_coulomb_outcome():
+    rng = np.random.default_rng(0)
+    ratio = rng.uniform(1.0, 20.0, 500)  # N/kg
+    label = (ratio >= 6.5).astype(int)  # two pads of mu = 0.75 hold when F / m >= g / (2 mu) = 6.54
+    c = gc.fit_force_per_mass(ratio, label)
+    assert 6.5 <= c < 6.7  # the smallest training ratio that held
+    assert ((ratio >= c) == label).all()
