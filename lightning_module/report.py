@@ -64,6 +64,7 @@ PAPER_LABELS = {
     "vision_depth_touch_both": "V+D+T(B)",
     "touch_left_force": "T(L)+F",  # not in the paper: one sensor plus the pad forces (its closing suggestion)
     "force": "F",
+    "vision_force": "V+F",  # not in the paper: what the friction law needs, which object and how hard it is held
 }
 PAPER_TABLE1 = {  # accuracy % mean, std
     "vision_depth_touch_both": (82.7, 0.6),

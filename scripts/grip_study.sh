@@ -3,12 +3,12 @@
 #   1. collect the 24 stand-ins with a per-attempt hold force (the collection default, log-uniform; see
 #      docs/task.md) and the paper's object selection on (> 25 % success at some scale; objects that never pass
 #      are dropped and reported in <out>/data/selection/report.md), >= 60 valid attempts per object;
-#   2. train the ablation (the paper's 9 modality sets + T(L)+F) x 3 folds at 64 px, at three budgets N;
+#   2. train the ablation (the paper's 9 modality sets + T(L)+F, F and V+F) x 3 folds at 64 px, at three budgets N;
 #   3. the report: Tables I-III beside per-object majority, the mass rule and always-majority, within-object
 #      AUROC, object-resampled intervals, and accuracy vs N.
 # Usage: scripts/grip_study.sh [--smoke] [--out DIR]
-#   default  a few hours on this 2-core CPU (24 objects x ~100 attempts + 24 x 4 x 20 selection attempts, then
-#            10 sets x 3 folds x 3 budgets = 90 training runs)
+#   default  about 2 h on this 2-core CPU (measured at c357f44 beside other jobs: collect 585 s, 90 training runs of
+#            the first 10 sets ~85 min; F and V+F add ~10 min)
 #   --smoke  minutes: 3 objects, 2 sets, 1 epoch, one budget
 # Re-running resumes the collection (nothing is re-simulated) and re-trains.
 set -euo pipefail
@@ -35,7 +35,7 @@ else
   OUT=${OUT:-runs/grip-study}
   OBJECTS="objects=paper24"; UNKNOWN="[003_cracker_box,009_gelatin_box,040_large_marker,077_rubiks_cube]"
   SEL_ATTEMPTS=20; SEL_CHUNK=20; TACTILE_ATTEMPTS=40; PER_OBJECT=60; CHUNK=20; MAX_ATTEMPTS=180
-  SETS="vision,depth,touch_left,touch_both,vision_depth,vision_touch_left,vision_touch_both,depth_touch_both,vision_depth_touch_both,touch_left_force"
+  SETS="vision,depth,touch_left,touch_both,vision_depth,vision_touch_left,vision_touch_both,depth_touch_both,vision_depth_touch_both,touch_left_force,force,vision_force"
   EPOCHS=4; BUDGETS="300,600,null"  # null = every known sample (about 20 x 60)
 fi
 mkdir -p "$OUT"

@@ -27,7 +27,9 @@ MODALITY_SETS = {
     "depth_touch_both": ["depth", "touch_left", "touch_right"],
     "vision_depth_touch_both": ["depth", "touch_left", "touch_right", "vision"],
     "touch_left_force": ["force", "touch_left"],
+    "vision_force": ["force", "vision"],
 }
+NOT_IN_THE_ABLATION = {"vision_force"}  # what the friction law needs (issue 14's grip study), run beside it
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +117,7 @@ def test_paper_ablation_lists_10x4x3_jobs():
     parsed = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
     jobs = [tuple(job) for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
     assert len(jobs) == 10 * 4 * 3 == len(set(jobs))  # the paper's 9 sets + T(L)+F
-    assert {j[0].split("=")[1] for j in jobs} == set(MODALITY_SETS)
+    assert {j[0].split("=")[1] for j in jobs} == set(MODALITY_SETS) - NOT_IN_THE_ABLATION
     assert {j[1] for j in jobs} == {f"data.n_samples={n}" for n in (1000, 2500, 5000, 10000)}
     assert cfg.image_size == 224 and cfg.trainer.max_epochs == 10
     assert cfg.model.lr == 5e-4 and cfg.data.batch_size == 32 and cfg.data.n_folds == 3
