@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from lightning_module.baselines import auroc
+from lightning_module.baselines import auroc, predict_object_majority
 from lightning_module.folds import fold_splits
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
@@ -40,7 +40,8 @@ from maniskill_tactile.objects.builder import prepare_object
 from maniskill_tactile.objects.catalog import get_spec
 from maniskill_tactile.tactile.config import TactileSensorConfig
 
-FEATURES = ("hold_force", "pad_force", "lever_arm", "print_area", "area_beyond_force")
+MEASURED = ("hold_force", "pad_force", "lever_arm", "print_area")  # read or computed per sample
+FEATURES = (*MEASURED, "area_beyond_force")  # ... and derived from them per object
 UNITS = {"hold_force": "N", "pad_force": "N", "lever_arm": "mm", "print_area": "mm²", "area_beyond_force": "log"}
 NAMES = {"hold_force": "hold force (commanded)", "pad_force": "weaker pad's force at capture",
          "lever_arm": "lever arm of the centre of mass", "print_area": "left print area",
@@ -74,7 +75,7 @@ def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
     names = (keys.GRASP, keys.OBJECT_POSE, keys.HOLD_FORCE, keys.PAD_FORCE, keys.TACTILE_LEFT_DEFORMATION,
              keys.MESH_SOURCE)
     com_cache: dict[tuple, np.ndarray] = {}
-    out = {k: [] for k in (*FEATURES, "label", "object_id")}
+    out = {k: [] for k in (*MEASURED, "label", "object_id")}
     try:
         for row in tqdm(index.itertuples(), total=len(index), desc="samples", unit="smp"):
             grasp, pose, hold, pad, deform, source = reader.read(row.shard, int(row.row), names)
@@ -91,7 +92,7 @@ def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
             out["object_id"].append(row.object_id)
     finally:
         reader.close()
-    f = {k: np.asarray(v) for k, v in out.items() if k != "area_beyond_force"}
+    f = {k: np.asarray(v) for k, v in out.items()}
     f["area_beyond_force"] = np.zeros(len(f["label"]))
     for obj in set(f["object_id"]):
         m = f["object_id"] == obj
@@ -110,26 +111,22 @@ def fit_force_per_mass(ratio: np.ndarray, label: np.ndarray) -> float:
 
 def physics_rule(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
     """Coulomb's law as a one-parameter baseline on the trainer's folds: two pads of friction mu hold an object of
-    mass m when 2 mu F >= m g, i.e. F / m >= c; c is fitted on each fold's training rows."""
+    mass m when 2 mu F >= m g, i.e. F / m >= c; c is fitted on each fold's training rows. Beside it the report's
+    per-object majority (`baselines.predict_object_majority`) on the same rows."""
     mass = np.array([get_spec(o).mass_kg for o in f["object_id"]])
-    ratio = f["pad_force"] / mass
-    correct, majority, cs = np.zeros(len(ratio)), np.zeros(len(ratio)), []
-    for train, test in fold_splits(f["object_id"], f["label"], n_folds=n_folds):
-        c = fit_force_per_mass(ratio[train], f["label"][train])
+    ratio, label, objects = f["pad_force"] / mass, f["label"], f["object_id"]
+    correct, majority, tested, cs = np.zeros(len(ratio)), np.zeros(len(ratio)), np.zeros(len(ratio), dtype=bool), []
+    for train, test in fold_splits(objects, label, n_folds=n_folds):
+        c = fit_force_per_mass(ratio[train], label[train])
         cs.append(c)
-        correct[test] = (ratio[test] >= c) == f["label"][test]
-        for obj in set(f["object_id"][test]):
-            tr = train[f["object_id"][train] == obj]
-            maj = int(f["label"][tr].mean() >= 0.5) if len(tr) else 1
-            te = test[f["object_id"][test] == obj]
-            majority[te] = f["label"][te] == maj
-    tested = np.zeros(len(ratio), dtype=bool)
-    for _, test in fold_splits(f["object_id"], f["label"], n_folds=n_folds):
+        correct[test] = (ratio[test] >= c) == label[test]
+        tr_obj, tr_label = objects[train], label[train]
+        counts = {o: (int((tr_label[tr_obj == o] == 0).sum()), int(tr_label[tr_obj == o].sum())) for o in set(tr_obj)}
+        majority[test] = predict_object_majority(counts, objects[test]) == label[test]
         tested[test] = True
     rows = []
     for name, v in (("force / mass rule", correct), ("per-object majority", majority)):
-        per_obj = {o: v[tested & (f["object_id"] == o)] for o in sorted(set(f["object_id"]))}
-        mean, lo, hi = object_bootstrap(per_obj)
+        mean, lo, hi = object_bootstrap({o: v[tested & (objects == o)] for o in sorted(set(objects))})
         rows.append(f"| {name} | {100 * mean:.1f} | [{100 * lo:.1f}, {100 * hi:.1f}] |")
     mu = 9.81 / (2 * np.mean(cs))
     return ["", f"A physics baseline on the trainer's {n_folds} folds (`folds.fold_splits`, 20 % test, stratified by "
