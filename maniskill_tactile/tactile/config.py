@@ -1,6 +1,7 @@
-"""Parameters of the DIGIT-style tactile sensor, with TACTO 0.0.3's DIGIT values as defaults.
+"""Parameters of the DIGIT-style tactile sensor, with TACTO 0.0.3's DIGIT values as defaults except the gel's height.
 
-TACTO's ``config_digit.yml``: 160 x 120 image (H x W), gel 20 mm wide x 30 mm tall, three point lights coloured
+TACTO's ``config_digit.yml``: 160 x 120 image (H x W), gel 20 mm wide x 30 mm tall (here 26.7 mm, the image's
+footprint at square pixels, so the whole gel is imaged: ``gel_height``), three point lights coloured
 R, G, B at polar angles 30 / 150 / 270 degrees, Gaussian RGB noise sigma = 7 (of 255). TACTO's force model
 (indentation = min(F, 100 N) / 100 * 5 mm) gives exactly 0.1 mm at 2 N whatever the contact's area, which can
 never pass the reference paper's "> 0.1 mm" validity rule. Our default gel is pressure-based instead (an elastic
@@ -25,7 +26,7 @@ class TactileSensorConfig:
     """One DIGIT-style sensor (both pads share it). Lengths in metres, angles in degrees, colours in [0, 1]."""
 
     height: int = 160
-    """image rows (along the gel's 30 mm tall axis, row 0 at the fingertip end)"""
+    """image rows (along the gel's tall axis, row 0 at the fingertip end)"""
     width: int = 120
     """image columns (along the gel's 20 mm wide axis)"""
     gel_width: float = PAD_WIDTH

@@ -222,11 +222,12 @@ class TactileSensor:
         """``[B, 2]`` float32 N: the normal force ``object_actor`` presses into the *imaged* part of each gel face;
         ``None`` under GPU physics, whose contact reports carry no points.
 
-        The image spans 26.7 of the gel's 30 mm (square pixels), and the pad's collision box also has edges and an
-        end face at the fingertip. A thin feature lying flat on the table (a scissors blade, a screwdriver shaft)
-        meets the pad only in that last strip at the fingertip: the whole-pad force then passes 2 N while nothing
-        lies in front of the imaged gel, and the attempt read "no tactile signal" though the sensor imaged exactly
-        what it sees. A contact counts here when its patch reaches the imaged footprint on the gel face.
+        The image spans the whole gel face (``panda_digit``'s 26.7 mm pad; TACTO's 30 mm gel left a 1.7 mm strip
+        unseen at each end), but the pad's collision box also has side and end faces, and the fingers have bodies:
+        a contact there (a screwdriver shaft against the pad's side, a scissors loop under a finger) passes the
+        whole-pad 2 N while nothing lies in front of the gel, and the attempt reads "no tactile signal" though the
+        sensor imaged exactly what it sees. A contact counts here when its patch reaches the imaged footprint on the
+        gel face.
         PhysX reports a face-on-face patch by the corners of the clipped polygon (a box pressed over the whole pad
         gives points at the pad's corners, outside the image), so the test is on the patch's bounding box, with a
         pixel of slack, not on each point; a patch reaches the gel face when a point lies at most
