@@ -23,6 +23,7 @@ from maniskill_tactile.dataset.layout import index_path
 from maniskill_tactile.dataset.shards import ShardReader
 
 from .folds import budget_indices, fold_splits
+from .model import log_force
 
 log = logging.getLogger(__name__)
 
@@ -205,6 +206,9 @@ class GraspDataModule(pl.LightningDataModule):
         for m, xs in acc.items():
             x = torch.stack(xs).transpose(0, 1).reshape(xs[0].shape[0], -1)
             stats[m] = {"mean": x.mean(1).tolist(), "std": x.std(1).clamp_min(1e-6).tolist()}
+            if m in keys.VECTOR_MODALITIES:  # and of the log, for a model that reads forces in log units
+                lx = log_force(x)
+                stats[m].update(log_mean=lx.mean(1).tolist(), log_std=lx.std(1).clamp_min(1e-6).tolist())
         return stats
 
     def _loader(self, ds, shuffle: bool) -> DataLoader:

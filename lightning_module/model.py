@@ -50,11 +50,27 @@ class Preprocess(nn.Module):
         return x.expand(-1, self.replicate, -1, -1) if self.replicate else x
 
 
-class VectorPreprocess(nn.Module):
-    """Raw [B,C] float vector -> (x - mean) / std with the training statistics kept as buffers."""
+FORCE_FLOOR = 0.01  # N: forces below (a pad that lost the object) read as this before the log
 
-    def __init__(self, in_channels: int, mean: list[float], std: list[float]):
+
+def log_force(x: torch.Tensor) -> torch.Tensor:
+    """Newtons -> ln(max(x, FORCE_FLOOR)): friction holds an object when force / weight passes a threshold, a
+    ratio, so in log units one offset per object (which vision can supply) places every object's threshold."""
+    return torch.log(torch.nan_to_num(x.float(), 0.0, 0.0, 0.0).clamp_min(FORCE_FLOOR))
+
+
+VECTOR_SCALES = ("linear", "log")
+
+
+class VectorPreprocess(nn.Module):
+    """Raw [B,C] float vector -> (x - mean) / std with the training statistics kept as buffers; ``scale="log"``
+    reads newtons as `log_force` first (then mean/std are those of the log)."""
+
+    def __init__(self, in_channels: int, mean: list[float], std: list[float], scale: str = "linear"):
         super().__init__()
+        if scale not in VECTOR_SCALES:
+            raise ValueError(f"vector scale must be one of {VECTOR_SCALES}, got {scale!r}")
+        self.scale = scale
         if len(mean) != in_channels or len(std) != in_channels:
             raise ValueError(f"normalisation stats have {len(mean)}/{len(std)} entries, expected {in_channels}")
         self.in_channels = in_channels
@@ -64,7 +80,8 @@ class VectorPreprocess(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 2 or x.shape[1] != self.in_channels:
             raise ValueError(f"expected a [B,{self.in_channels}] tensor, got shape {tuple(x.shape)}")
-        return (torch.nan_to_num(x.float(), 0.0, 0.0, 0.0) - self.mean) / self.std
+        x = log_force(x) if self.scale == "log" else torch.nan_to_num(x.float(), 0.0, 0.0, 0.0)
+        return (x - self.mean) / self.std
 
 
 def make_vector_encoder(in_channels: int) -> nn.Module:
@@ -107,11 +124,13 @@ class FusionNet(nn.Module):
             takes 1 channel).
         hidden_dim, dropout: the MLP head 512*k -> hidden_dim -> 1.
         pretrained: optional local ResNet-18 weights for every trunk.
+        force_scale: "linear" (newtons, standardised) or "log" (`log_force`, standardised with the log's
+            statistics, ``norm[m]["log_mean"]`` / ``["log_std"]``).
     """
 
     def __init__(self, modalities, in_channels: dict[str, int], image_size: int, norm: dict,
                  replicate_1ch: bool = False, hidden_dim: int = 256, dropout: float = 0.0,
-                 pretrained: str | None = None):
+                 pretrained: str | None = None, force_scale: str = "linear"):
         super().__init__()
         self.modalities = sorted(modalities)
         missing = [m for m in self.modalities if m not in in_channels or m not in norm]
@@ -123,7 +142,11 @@ class FusionNet(nn.Module):
         for m in self.modalities:
             c = in_channels[m]
             if m in keys.VECTOR_MODALITIES:
-                self.pre[m] = VectorPreprocess(c, norm[m]["mean"], norm[m]["std"])
+                if force_scale == "log" and "log_mean" not in norm[m]:
+                    raise ValueError(f"force_scale='log' needs norm[{m!r}]['log_mean'/'log_std'] (the statistics of "
+                                     "log_force over the training rows; GraspDataModule.norm_stats has them)")
+                stat = "log_" if force_scale == "log" else ""
+                self.pre[m] = VectorPreprocess(c, norm[m][stat + "mean"], norm[m][stat + "std"], scale=force_scale)
                 self.trunks[m] = make_vector_encoder(c)
                 width += VECTOR_FEATURES
                 continue

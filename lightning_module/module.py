@@ -27,6 +27,8 @@ class GraspStabilityModule(pl.LightningModule):
         lr, weight_decay: Adam.
         hidden_dim, dropout: the MLP head.
         pretrained: optional local ResNet-18 state dict for every trunk (never downloaded).
+        force_scale: how the force modality reads newtons, "log" (`model.log_force`) or "linear"; checkpoints
+            written before it existed are "linear".
         augment: BatchAugment kwargs (hflip, shift, brightness, contrast); all 0 = off, as in the paper.
         rank_weight: weight of a pairwise ranking term added to the BCE: within each group of a batch (the
             candidates of one grasp-selection episode, ``data.group_batches=true``), softplus(-(z_held - z_failed))
@@ -36,7 +38,7 @@ class GraspStabilityModule(pl.LightningModule):
     def __init__(self, modalities, in_channels: dict, norm: dict, image_size: int = 224, touch_source: str = "rgb",
                  depth_replicate: bool = False, lr: float = 5e-4, weight_decay: float = 0.0, hidden_dim: int = 256,
                  dropout: float = 0.0, pretrained: str | None = None, augment: dict | None = None,
-                 rank_weight: float = 0.0):
+                 rank_weight: float = 0.0, force_scale: str = "linear"):
         super().__init__()
         modalities = check_modalities(modalities)
         self.save_hyperparameters({
@@ -44,9 +46,11 @@ class GraspStabilityModule(pl.LightningModule):
             "image_size": int(image_size), "touch_source": touch_source, "depth_replicate": bool(depth_replicate),
             "lr": lr, "weight_decay": weight_decay, "hidden_dim": hidden_dim, "dropout": dropout,
             "pretrained": pretrained, "augment": dict(augment or {}), "rank_weight": float(rank_weight),
+            "force_scale": force_scale,
         })
         self.net = FusionNet(modalities, in_channels, image_size, norm, replicate_1ch=depth_replicate,
-                             hidden_dim=hidden_dim, dropout=dropout, pretrained=pretrained)
+                             hidden_dim=hidden_dim, dropout=dropout, pretrained=pretrained,
+                             force_scale=force_scale)
         self.augment = BatchAugment(**(augment or {}))
         self.loss_fn = nn.BCEWithLogitsLoss()
         self.train_acc = BinaryAccuracy()

@@ -34,6 +34,20 @@ def test_uniform_and_log_uniform_have_their_analytic_medians():
     assert np.mean(lg < 10.0) == pytest.approx(0.5, abs=0.03)
 
 
+def test_per_weight_scales_the_draw_by_each_objects_weight():
+    seeds = [5, 6, 7]
+    ratio = HoldForce("log_uniform", 0.15, 4.0, per_weight=True)
+    newtons = HoldForce("log_uniform", 0.15, 4.0)
+    masses = np.array([0.03, 1.0, 0.5])
+    # the same seed draws the same multiple; a 1 kg object's hold is that multiple of 9.81 N
+    np.testing.assert_allclose(ratio.forces(seeds, masses), newtons.draw(seeds) * masses * 9.81)
+    assert newtons.forces(seeds, None).tolist() == newtons.draw(seeds).tolist()  # newtons ignore the mass
+    with pytest.raises(ValueError, match="one positive mass per attempt"):
+        ratio.forces(seeds, [0.1, 0.2])
+    with pytest.raises(ValueError, match="one positive mass per attempt"):
+        ratio.forces(seeds, [0.1, 0.0, 0.2])
+
+
 def test_force_draw_is_independent_of_the_grasp_perturbation_stream():
     # GraspPerturbation draws from default_rng([seed, attempt]); the force must not reuse that stream
     seeds = range(2000)

@@ -2,6 +2,7 @@
 config composition of the ablation, and that an optimiser step on the model reduces the loss."""
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -162,6 +163,32 @@ def test_force_modality_is_a_vector_through_data_model_and_predictor(tiny, tmp_p
     assert p.shape == (2,) and np.all((p > 0) & (p < 1))
     with pytest.raises(ValueError, match="pad_force"):
         pred.predict({keys.PAD_FORCE: np.zeros((2, 3), np.float32)})
+
+
+def test_log_force_scale_standardises_the_log_and_old_checkpoints_stay_linear():
+    from lightning_module.model import FORCE_FLOOR, FusionNet, VectorPreprocess
+
+    f = torch.tensor([[0.1, 1.0], [10.0, 0.0]])
+    pre = VectorPreprocess(2, [0.0, 0.0], [math.log(10.0)] * 2, scale="log")
+    # ln(0.1)/ln(10) = -1, ln(10)/ln(10) = 1; a pad reading 0 N reads as the floor
+    np.testing.assert_allclose(pre(f).numpy(), [[-1.0, 0.0], [1.0, math.log(FORCE_FLOOR) / math.log(10.0)]], atol=1e-6)
+    lin = VectorPreprocess(2, [1.0, 1.0], [2.0, 2.0])
+    np.testing.assert_allclose(lin(f).numpy(), [[-0.45, 0.0], [4.5, -0.5]], atol=1e-6)
+    norm = {"force": {"mean": [0.0, 0.0], "std": [1.0, 1.0]}}  # stats of a checkpoint written before the log scale
+    assert FusionNet(["force"], {"force": 2}, 16, norm).pre["force"].scale == "linear"
+    with pytest.raises(ValueError, match="log_mean"):
+        FusionNet(["force"], {"force": 2}, 16, norm, force_scale="log")
+
+
+def test_datamodule_records_the_log_force_statistics(tiny):
+    dm = GraspDataModule(tiny, ["force"], batch_size=8, norm_samples=16)
+    dm.setup()
+    st = dm.norm_stats["force"]
+    rows = [dm.train_set.raw(int(i))["force"] for i in np.random.default_rng(dm.split_seed).permutation(
+        len(dm.train_set))[:16]]
+    logs = np.log(np.maximum(np.array(rows, np.float64), 0.01))
+    np.testing.assert_allclose(st["log_mean"], logs.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(st["log_std"], logs.std(0, ddof=1), rtol=1e-4)
 
 
 @pytest.mark.slow

@@ -55,14 +55,18 @@ attempt:
   perturbation:         # seeded grasp noise, so objects give failures as well as successes (null = none)
     _target_: maniskill_tactile.grasp.planner.GraspPerturbation
   episode_fn: maniskill_tactile.grasp.episode:run_grasp_episode
-  # the grasp decides the outcome: close until >= 2 N on both pads (the paper), then hold a force drawn per attempt,
-  # log-uniform 0.4-12 N -- from below the slip force of the lightest objects (~0.15-0.5 N for 30-100 g at the
-  # gel's friction ~1) to above the heaviest ones' (~5-7 N for 1-1.4 kg). Measured on the 24 stand-ins (16 valid
-  # attempts each): 15 of the 20 known objects hold in 20-80 % of attempts (2.5-20 N: 5; fixed 2.5 N: the object's
-  # mass decides). null = the fixed 2.5 N hold of the first datasets.
+  # the grasp decides the outcome: close until >= 2 N on both pads (the paper), then hold a force drawn per attempt
+  # in units of the object's weight m*g, log-uniform 0.15-4 x (per_weight). Why: the lift holds when the weaker
+  # pad's force passes ~0.67 m*g (the Coulomb fit of docs/results/grip-study/causes.md, mu_eff ~0.74 on two pads),
+  # so a range around that ratio gives every object both outcomes whatever its mass (16 -> 1435 g), while one range
+  # in newtons cannot: at log-uniform 0.4-12 N the 30 g spoon held 92 % and the 1.1 kg bleach bottle 14 %.
+  # Measured on 7 stand-ins spanning the masses (16 attempts each, objects.check): kept attempts lifted 37 of 72
+  # (spoon 1/9, marker 8/16, soccer ball 7/12, chef can 11/14, wood block 3/7, bleach 5/12). The commanded force
+  # (newtons) and the measured pad forces are recorded per sample. {kind: log_uniform, low: 0.4, high: 12.0}: the
+  # newton range of the first grip study; null = the fixed 2.5 N hold of the first datasets.
   episode_config:
     _target_: maniskill_tactile.grasp.episode.EpisodeConfig
-    hold_force_dist: {kind: log_uniform, low: 0.4, high: 12.0}
+    hold_force_dist: {kind: log_uniform, low: 0.15, high: 4.0, per_weight: true}
   fake:                 # FakeEnv fields for backend=fake
     image_size: 16
     tactile_size: [12, 10]

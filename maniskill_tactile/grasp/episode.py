@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 
 PHASES = ("reset", "plan", "approach", "close", "sense", "lift")
 HOLD_FORCE_KINDS = ("fixed", "uniform", "log_uniform")
+GRAVITY = 9.81  # m/s^2, as in ManiSkill's scenes
 _FORCE_STREAM = 14  # third seed word: the force draw is independent of GraspPerturbation's (seed, attempt) stream
 
 
@@ -42,11 +43,15 @@ class HoldForce:
 
     ``fixed``: always ``low``; ``uniform``: U(low, high); ``log_uniform``: exp U(ln low, ln high), i.e. as many
     attempts in 2.5-5 N as in 10-20 N.
+
+    ``per_weight``: ``low`` and ``high`` are multiples of the grasped object's weight m * g (N per N) instead of
+    newtons, so every object is gripped from too weakly to amply whatever its mass (`forces` scales the draw).
     """
 
     kind: str = "fixed"  # one of HOLD_FORCE_KINDS
-    low: float = 2.5  # N (the fixed value for kind="fixed")
-    high: float | None = None  # N, > low; required unless kind="fixed"
+    low: float = 2.5  # N, or x the object's weight with per_weight (the fixed value for kind="fixed")
+    high: float | None = None  # same unit, > low; required unless kind="fixed"
+    per_weight: bool = False
 
     def __post_init__(self):
         if self.kind not in HOLD_FORCE_KINDS:
@@ -64,6 +69,16 @@ class HoldForce:
         if self.kind == "uniform":
             return self.low + u * (self.high - self.low)
         return np.exp(np.log(self.low) + u * (np.log(self.high) - np.log(self.low)))
+
+    def forces(self, seeds, masses) -> np.ndarray:
+        """[B] float64 newtons: `draw`, times each attempt's object weight (masses [B] kg) when ``per_weight``."""
+        f = self.draw(seeds)
+        if self.per_weight:
+            m = np.asarray(masses, dtype=np.float64).reshape(-1)
+            if m.shape != f.shape or not (m > 0).all():
+                raise ValueError(f"HoldForce(per_weight=True) needs one positive mass per attempt, got {masses!r}")
+            f = f * m * GRAVITY
+        return f
 
 
 @dataclass
@@ -288,7 +303,8 @@ def execute_grasp(
     squeeze = cfg.hold_force_dist is not None
     if squeeze:
         seeds = [int(x) for x in np.atleast_1d(base._episode_seed)] if seeds is None else seeds
-        hold_force = torch.as_tensor(cfg.hold_force_dist.draw(seeds), dtype=torch.float32, device=base.device)
+        masses = base.object_masses.cpu().numpy() if cfg.hold_force_dist.per_weight else None
+        hold_force = torch.as_tensor(cfg.hold_force_dist.forces(seeds, masses), dtype=torch.float32, device=base.device)
     else:
         hold_force = torch.full((base.num_envs,), float(cfg.hold_force), device=base.device)
     timings = {} if timings is None else timings

@@ -7,6 +7,7 @@ depth_replicate: false  # true: 1-channel inputs repeated to 3 channels; false: 
 lr: 5.0e-4
 weight_decay: 0.0
 hidden_dim: 256
+force_scale: log        # the force modality reads ln(newtons) (model.log_force: friction is a force/weight ratio); linear = newtons
 dropout: 0.0
 rank_weight: 0.0        # > 0: add a pairwise ranking loss within episodes (needs data.group_batches=true)
 pretrained: null        # path to a local torchvision resnet18 state_dict; nothing is downloaded
