@@ -102,30 +102,39 @@ def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
     return f
 
 
-def fit_force_per_mass(ratio: np.ndarray, label: np.ndarray) -> float:
-    """The threshold c (N/kg) of "success iff the weaker pad's force >= c x mass" with the best training accuracy."""
-    cands = np.unique(ratio)
-    acc = [((ratio >= c) == label).mean() for c in cands]
+def fit_threshold(x: np.ndarray, label: np.ndarray) -> float:
+    """The threshold c of "success iff x >= c" with the best training accuracy (x: e.g. the weaker pad's force per
+    kg of the object, c in N/kg)."""
+    cands = np.unique(x)
+    acc = [((x >= c) == label).mean() for c in cands]
     return float(cands[int(np.argmax(acc))])
 
 
 def physics_rule(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
     """Coulomb's law as a one-parameter baseline on the trainer's folds: two pads of friction mu hold an object of
     mass m when 2 mu F >= m g, i.e. F / m >= c; c is fitted on each fold's training rows. Beside it the report's
-    per-object majority (`baselines.predict_object_majority`) on the same rows."""
+    per-object majority (`baselines.predict_object_majority`) on the same rows, and one force threshold per object
+    (fitted on that object's training rows): what a model that knows the object and reads the force can reach when
+    nothing but the force decides."""
     mass = np.array([get_spec(o).mass_kg for o in f["object_id"]])
     ratio, label, objects = f["pad_force"] / mass, f["label"], f["object_id"]
     correct, majority, tested, cs = np.zeros(len(ratio)), np.zeros(len(ratio)), np.zeros(len(ratio), dtype=bool), []
+    per_object = np.zeros(len(ratio))
     for train, test in fold_splits(objects, label, n_folds=n_folds):
-        c = fit_force_per_mass(ratio[train], label[train])
+        c = fit_threshold(ratio[train], label[train])
         cs.append(c)
         correct[test] = (ratio[test] >= c) == label[test]
+        for o in set(objects[test]):
+            tr, te = train[objects[train] == o], test[objects[test] == o]
+            t = fit_threshold(f["pad_force"][tr], label[tr])
+            per_object[te] = (f["pad_force"][te] >= t) == label[te]
         tr_obj, tr_label = objects[train], label[train]
         counts = {o: (int((tr_label[tr_obj == o] == 0).sum()), int(tr_label[tr_obj == o].sum())) for o in set(tr_obj)}
         majority[test] = predict_object_majority(counts, objects[test]) == label[test]
         tested[test] = True
     rows = []
-    for name, v in (("force / mass rule", correct), ("per-object majority", majority)):
+    for name, v in (("force / mass rule", correct), ("per-object force threshold", per_object),
+                    ("per-object majority", majority)):
         mean, lo, hi = object_bootstrap({o: v[tested & (objects == o)] for o in sorted(set(objects))})
         rows.append(f"| {name} | {100 * mean:.1f} | [{100 * lo:.1f}, {100 * hi:.1f}] |")
     mu = 9.81 / (2 * np.mean(cs))

@@ -169,3 +169,26 @@ def test_a_hold_below_the_2_N_close_is_judged_by_the_close(light):
     assert r.reject_reason == [""], r.reject_reason
     assert (r.sample[keys.PAD_FORCE][0] < 2.0).all() and (r.sample[keys.PAD_FORCE][0] > 0.5).all()
     assert r.label.tolist() == [True]
+
+
+def test_a_hold_in_units_of_the_weight_decides_alike_for_a_light_and_a_heavy_box(light, make_task_env):
+    # Coulomb on two pads: the box hangs when 2 mu F >= m g, i.e. F >= m g / (2 mu) ~ 0.38 m g at the pair's
+    # mu ~1.3. So 0.6 m g holds both boxes and 0.2 m g drops the heavy one (2.9 N for 1.5 kg, where 0.6 m g of the
+    # light one is 0.59 N): the multiple of the weight, not the newtons, decides
+    def run(env, ratio):
+        return run_grasp_episode(env, [1], AnalyticPlanner(),
+                                 config=EpisodeConfig(hold_force_dist=HoldForce("fixed", ratio, per_weight=True)))
+
+    light_firm = run(light, 0.6)
+    assert light_firm.sample[keys.HOLD_FORCE].tolist() == pytest.approx([0.6 * 0.1 * 9.81])
+    # the servo brings the weaker pad to it (the other carries a little more of the box's lean)
+    assert light_firm.sample[keys.PAD_FORCE][0].min() == pytest.approx(0.589, rel=0.10)
+    heavy = make_task_env(HEAVY_BOX)
+    try:
+        heavy_firm, heavy_weak = run(heavy, 0.6), run(heavy, 0.2)
+    finally:
+        heavy.close()
+    assert heavy_firm.sample[keys.HOLD_FORCE].tolist() == pytest.approx([0.6 * 1.5 * 9.81])
+    assert [r.reject_reason for r in (light_firm, heavy_firm, heavy_weak)] == [[""]] * 3
+    assert light_firm.label.tolist() == [True] and heavy_firm.label.tolist() == [True]
+    assert heavy_weak.label.tolist() == [False]

@@ -30,6 +30,22 @@ def test_force_per_mass_threshold_separates_a_coulomb_outcome():
     rng = np.random.default_rng(0)
     ratio = rng.uniform(1.0, 20.0, 500)  # N/kg
     label = (ratio >= 6.5).astype(int)  # two pads of mu = 0.75 hold when F / m >= g / (2 mu) = 6.54
-    c = gc.fit_force_per_mass(ratio, label)
+    c = gc.fit_threshold(ratio, label)
     assert 6.5 <= c < 6.7  # the smallest training ratio that held
     assert ((ratio >= c) == label).all()
+
+
+def test_per_object_force_threshold_finds_thresholds_the_mass_rule_cannot():
+    # two objects whose holding forces are not in proportion to their masses (both hold above 4 N: 7.8 N/kg for the
+    # 0.514 kg sugar box, 133 N/kg for the 30 g spoon): one threshold per object separates both, one c x mass cannot
+    # (c ~7.8 calls the spoon held from 0.23 N: ~39 % of its rows wrong)
+    rng = np.random.default_rng(1)
+    n = 300
+    objects = np.array(["004_sugar_box"] * n + ["031_spoon"] * n)
+    force = rng.uniform(0.1, 10.0, 2 * n)
+    label = (force >= 4.0).astype(int)
+    rows = {r.split("|")[1].strip(): float(r.split("|")[2]) for r in gc.physics_rule(
+        {"object_id": objects, "label": label, "pad_force": force}) if r.startswith("| ") and "%" not in r}
+    assert rows["per-object force threshold"] >= 99.0
+    assert rows["force / mass rule"] < 90.0
+    assert 45.0 <= rows["per-object majority"] <= 90.0
