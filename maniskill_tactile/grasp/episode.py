@@ -303,7 +303,12 @@ def execute_grasp(
     squeeze = cfg.hold_force_dist is not None
     if squeeze:
         seeds = [int(x) for x in np.atleast_1d(base._episode_seed)] if seeds is None else seeds
-        masses = base.object_masses.cpu().numpy() if cfg.hold_force_dist.per_weight else None
+        masses = None
+        if cfg.hold_force_dist.per_weight:
+            if not hasattr(base, "object_masses"):
+                raise ValueError(f"HoldForce(per_weight=True) needs an env with `object_masses` (the grasped object's "
+                                 f"mass per sub-scene, as TactileGraspStability-v1 has); {type(base).__name__} has none")
+            masses = base.object_masses.cpu().numpy()
         hold_force = torch.as_tensor(cfg.hold_force_dist.forces(seeds, masses), dtype=torch.float32, device=base.device)
     else:
         hold_force = torch.full((base.num_envs,), float(cfg.hold_force), device=base.device)
