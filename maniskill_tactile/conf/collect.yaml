@@ -57,7 +57,7 @@ attempt:
   episode_fn: maniskill_tactile.grasp.episode:run_grasp_episode
   # the grasp decides the outcome: close until >= 2 N on both pads (the paper), then hold a force drawn per attempt
   # in units of the object's weight m*g, log-uniform 0.15-4 x (per_weight). Why: the lift holds when the weaker
-  # pad's force passes ~0.67 m*g (the Coulomb fit of docs/results/grip-study/causes.md, mu_eff ~0.74 on two pads),
+  # pad's force passes ~0.67 m*g (the Coulomb fit of docs/results/grip-study-newtons/causes.md, mu_eff ~0.74 on two pads),
   # so a range around that ratio gives every object both outcomes whatever its mass (16 -> 1435 g), while one range
   # in newtons cannot: at log-uniform 0.4-12 N the 30 g spoon held 92 % and the 1.1 kg bleach bottle 14 %.
   # Measured on 7 stand-ins spanning the masses (16 attempts each, objects.check): kept attempts lifted 37 of 72
