@@ -34,7 +34,7 @@ from lightning_module.folds import fold_splits
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
 from maniskill_tactile.dataset.shards import ShardReader
-from maniskill_tactile.grasp.episode import EpisodeConfig
+from maniskill_tactile.grasp.episode import GRAVITY, EpisodeConfig
 from maniskill_tactile.grasp_selection.results import object_bootstrap
 from maniskill_tactile.objects.builder import prepare_object
 from maniskill_tactile.objects.catalog import get_spec
@@ -137,7 +137,7 @@ def physics_rule(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
                     ("per-object majority", majority)):
         mean, lo, hi = object_bootstrap({o: v[tested & (objects == o)] for o in sorted(set(objects))})
         rows.append(f"| {name} | {100 * mean:.1f} | [{100 * lo:.1f}, {100 * hi:.1f}] |")
-    mu = 9.81 / (2 * np.mean(cs))
+    mu = GRAVITY / (2 * np.mean(cs))
     return ["", f"A physics baseline on the trainer's {n_folds} folds (`folds.fold_splits`, 20 % test, stratified by "
             f"object and label): success iff the weaker pad's force >= c x the catalog mass, c fitted on each fold's "
             f"training rows (c = {', '.join(f'{c:.2f}' for c in cs)} N/kg, i.e. an effective friction "

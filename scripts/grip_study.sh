@@ -7,8 +7,8 @@
 #   3. the report: Tables I-III beside per-object majority, the mass rule and always-majority, within-object
 #      AUROC, object-resampled intervals, and accuracy vs N.
 # Usage: scripts/grip_study.sh [--smoke] [--out DIR]
-#   default  about 2 h on this 2-core CPU (measured at c357f44 beside other jobs: collect 585 s, 90 training runs of
-#            the first 10 sets ~85 min; F and V+F add ~10 min)
+#   default  about 80 min on this 2-core CPU (measured at 0ab9429, idle: collect 498 s, 108 training runs 4076 s,
+#            report 7 s)
 #   --smoke  minutes: 3 objects, 2 sets, 1 epoch, one budget
 # Re-running resumes the collection (nothing is re-simulated) and re-trains.
 set -euo pipefail
@@ -36,7 +36,7 @@ else
   OBJECTS="objects=paper24"; UNKNOWN="[003_cracker_box,009_gelatin_box,040_large_marker,077_rubiks_cube]"
   SEL_ATTEMPTS=20; SEL_CHUNK=20; TACTILE_ATTEMPTS=40; PER_OBJECT=60; CHUNK=20; MAX_ATTEMPTS=180
   SETS="vision,depth,touch_left,touch_both,vision_depth,vision_touch_left,vision_touch_both,depth_touch_both,vision_depth_touch_both,touch_left_force,force,vision_force"
-  EPOCHS=4; BUDGETS="300,600,null"  # null = every known sample (about 20 x 60)
+  EPOCHS=4; BUDGETS="300,600,null"  # null = every known sample (60 per object that selection keeps: 990 at 0ab9429)
 fi
 mkdir -p "$OUT"
 start=$(date +%s)
