@@ -136,6 +136,8 @@ class GraspDataModule(pl.LightningDataModule):
         touch_source: "rgb" (tactile image) or "deformation" (metres) for the touch modalities.
         n_samples: known-object sample budget N (None = all).
         fold, n_folds, test_fraction: which fold of the protocol in ``folds.fold_splits``.
+        val_fraction: share of the fold's training rows held out (stratified, by the same dealing) as a validation
+            split for checkpoint selection; 0 = none, and the validation loop only watches the test part.
         split_seed: seeds budget and folds; keep it fixed across modality sets so they share splits.
         norm_samples: training samples used to estimate per-modality, per-channel mean/std.
     """
@@ -143,18 +145,18 @@ class GraspDataModule(pl.LightningDataModule):
     def __init__(self, root: str, modalities, touch_source: str = "rgb", n_samples: int | None = None,
                  fold: int = 0, n_folds: int = 3, test_fraction: float = 0.2, split_seed: int = 0,
                  batch_size: int = 32, num_workers: int = 0, norm_samples: int = 256, pin_memory: bool = False,
-                 group_batches: bool = False):
+                 group_batches: bool = False, val_fraction: float = 0.0):
         super().__init__()
         self.root = Path(root)
         self.modalities = check_modalities(modalities)
         self.keys = dataset_keys(self.modalities, touch_source)
         self.touch_source = touch_source
         self.n_samples, self.fold, self.n_folds = n_samples, fold, n_folds
-        self.test_fraction, self.split_seed = test_fraction, split_seed
+        self.test_fraction, self.split_seed, self.val_fraction = test_fraction, split_seed, val_fraction
         self.batch_size, self.num_workers, self.pin_memory = batch_size, num_workers, pin_memory
         self.norm_samples = norm_samples
         self.group_batches = bool(group_batches)
-        self.train_set = self.test_set = self.unknown_set = None
+        self.train_set = self.val_set = self.test_set = self.unknown_set = None
         _check_int("data.n_folds", n_folds, 1)
         _check_int("data.fold", fold, 0, n_folds - 1)
         _check_int("data.batch_size", batch_size, 1)
@@ -164,6 +166,10 @@ class GraspDataModule(pl.LightningDataModule):
             _check_int("data.n_samples", n_samples, 1)
         if isinstance(test_fraction, bool) or not isinstance(test_fraction, int | float) or not 0 < test_fraction < 1:
             raise ValueError(f"data.test_fraction={test_fraction!r} is invalid; expected a number in (0, 1)")
+        if (isinstance(val_fraction, bool) or not isinstance(val_fraction, int | float) or not 0 <= val_fraction < 1
+                or (val_fraction and abs(1 / val_fraction - round(1 / val_fraction)) > 1e-6)):
+            raise ValueError(f"data.val_fraction={val_fraction!r} is invalid; expected 0 (no validation split) or "
+                             "1/P for an integer P >= 2, e.g. 0.125")
 
     def setup(self, stage: str | None = None) -> None:
         if self.train_set is not None:
@@ -180,12 +186,20 @@ class GraspDataModule(pl.LightningDataModule):
         groups = budget["seed"] if "candidate" in budget.columns else None
         train_idx, test_idx = fold_splits(budget["object_id"], budget["label"], self.n_folds, self.test_fraction,
                                           self.split_seed, groups)[self.fold]
-        self.train_set = GraspDataset(self.root, budget.iloc[train_idx], self.keys)
+        train = budget.iloc[train_idx].reset_index(drop=True)
+        if self.val_fraction:  # dealt like the test part, from the training rows only: the test part stays unseen
+            tgroups = train["seed"] if groups is not None else None
+            fit_idx, val_idx = fold_splits(train["object_id"], train["label"], 1, self.val_fraction,
+                                           self.split_seed, tgroups)[0]
+            self.val_set = GraspDataset(self.root, train.iloc[val_idx], self.keys)
+            train = train.iloc[fit_idx]
+        self.train_set = GraspDataset(self.root, train, self.keys)
         self.test_set = GraspDataset(self.root, budget.iloc[test_idx], self.keys)
         self.unknown_set = GraspDataset(self.root, unknown, self.keys) if len(unknown) else None
         self.norm_stats = self._norm_stats()
-        log.info("data: %d known (budget %d: train %d / test %d, fold %d/%d), %d unknown samples", len(known),
-                 len(budget), len(self.train_set), len(self.test_set), self.fold, self.n_folds, len(unknown))
+        log.info("data: %d known (budget %d: train %d / val %d / test %d, fold %d/%d), %d unknown samples",
+                 len(known), len(budget), len(self.train_set), len(self.val_set or ()), len(self.test_set),
+                 self.fold, self.n_folds, len(unknown))
 
     @property
     def in_channels(self) -> dict[str, int]:
@@ -223,8 +237,9 @@ class GraspDataModule(pl.LightningDataModule):
         return self._loader(self.train_set, shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
-        # watched only: the final epoch is evaluated, nothing is selected on it (see docs/training.md)
-        return self._loader(self.test_set, shuffle=False)
+        # the validation split when there is one (checkpoint selection may use it); without one, the test part,
+        # watched only: nothing is selected on it (train.py refuses checkpoint.select=best then; docs/training.md)
+        return self._loader(self.val_set if self.val_set is not None else self.test_set, shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
         return self._loader(self.test_set, shuffle=False)

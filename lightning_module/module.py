@@ -25,6 +25,7 @@ class GraspStabilityModule(pl.LightningModule):
         touch_source: "rgb" | "deformation", recorded so the predictor asks for the right dataset keys.
         depth_replicate: feed 1-channel inputs as 3 replicated channels instead of a 1-channel first conv.
         lr, weight_decay: Adam.
+        lr_schedule: None (constant lr) or "cosine" (per-step cosine decay to 0 over the whole fit).
         hidden_dim, dropout: the MLP head.
         pretrained: optional local ResNet-18 state dict for every trunk (never downloaded).
         force_scale: how the force modality reads newtons, "log" (`model.log_force`) or "linear"; checkpoints
@@ -38,15 +39,17 @@ class GraspStabilityModule(pl.LightningModule):
     def __init__(self, modalities, in_channels: dict, norm: dict, image_size: int = 224, touch_source: str = "rgb",
                  depth_replicate: bool = False, lr: float = 5e-4, weight_decay: float = 0.0, hidden_dim: int = 256,
                  dropout: float = 0.0, pretrained: str | None = None, augment: dict | None = None,
-                 rank_weight: float = 0.0, force_scale: str = "linear"):
+                 rank_weight: float = 0.0, force_scale: str = "linear", lr_schedule: str | None = None):
         super().__init__()
+        if lr_schedule not in (None, "cosine"):
+            raise ValueError(f"model.lr_schedule={lr_schedule!r} is invalid; expected null or 'cosine'")
         modalities = check_modalities(modalities)
         self.save_hyperparameters({
             "modalities": modalities, "in_channels": dict(in_channels), "norm": {m: dict(v) for m, v in norm.items()},
             "image_size": int(image_size), "touch_source": touch_source, "depth_replicate": bool(depth_replicate),
             "lr": lr, "weight_decay": weight_decay, "hidden_dim": hidden_dim, "dropout": dropout,
             "pretrained": pretrained, "augment": dict(augment or {}), "rank_weight": float(rank_weight),
-            "force_scale": force_scale,
+            "force_scale": force_scale, "lr_schedule": lr_schedule,
         })
         self.net = FusionNet(modalities, in_channels, image_size, norm, replicate_1ch=depth_replicate,
                              hidden_dim=hidden_dim, dropout=dropout, pretrained=pretrained,
@@ -95,7 +98,12 @@ class GraspStabilityModule(pl.LightningModule):
                 "sample_id": batch["sample_id"].cpu()}
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+        opt = torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+        if self.hparams.get("lr_schedule") != "cosine":
+            return opt
+        steps = max(1, int(self.trainer.estimated_stepping_batches))
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
 
 def pairwise_rank_loss(logits: torch.Tensor, label: torch.Tensor, group: torch.Tensor) -> torch.Tensor:

@@ -4,7 +4,8 @@
     python -m lightning_module.train -m experiment=paper_ablation data.root=DATASET   # 9 x 4 x 3 runs
 
 Each run writes into its Hydra output dir: ``metrics.json`` / ``metrics.csv`` (schema in docs/training.md),
-``predictions.csv``, ``checkpoints/model.ckpt`` (last epoch) and the Lightning CSV logs under ``csv/``.
+``predictions.csv``, ``checkpoints/model.ckpt`` (the evaluated model: the last epoch, or with
+``checkpoint.select=best`` the epoch of lowest validation loss) and the Lightning CSV logs under ``csv/``.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import time
 from pathlib import Path
 
 import hydra
+import numpy as np
 import pandas as pd
 import pytorch_lightning as pl
 import torch
@@ -58,7 +60,8 @@ def train_counts(index: pd.DataFrame) -> dict[str, list[int]]:
 
 
 def train(cfg: DictConfig) -> dict:
-    """Fit on the fold's training split, evaluate the last epoch on its test split and the unknown objects.
+    """Fit on the fold's training split, evaluate the kept model (``checkpoint.select``: the last epoch, or the
+    best on the validation split) on its test split and the unknown objects.
 
     Returns the metrics dict (also written to ``metrics.json``); ``{}`` on the non-zero ranks of a DDP run."""
     t0 = time.time()
@@ -79,9 +82,16 @@ def train(cfg: DictConfig) -> dict:
         from pytorch_lightning.loggers import TensorBoardLogger  # optional: needs the tensorboard package
 
         loggers.append(TensorBoardLogger(out, name="tensorboard", version=""))
+    select = cfg.checkpoint.get("select", "last")
+    if select not in ("last", "best"):
+        raise ValueError(f"checkpoint.select={select!r} is invalid; expected 'last' or 'best'")
+    if select == "best" and dm.val_set is None:
+        raise ValueError("checkpoint.select=best needs a validation split (data.val_fraction > 0, e.g. 0.125): "
+                         "without one the validation loop runs on the test part, and choosing on it would leak")
     ckpt_dir = out / "checkpoints"
-    ckpt = ModelCheckpoint(dirpath=ckpt_dir, filename="model", monitor=None, save_top_k=1,
-                           save_weights_only=cfg.checkpoint.weights_only, enable_version_counter=False)
+    ckpt = ModelCheckpoint(dirpath=ckpt_dir, filename="model", monitor="val/loss" if select == "best" else None,
+                           mode="min", save_top_k=1, save_weights_only=cfg.checkpoint.weights_only,
+                           enable_version_counter=False)
     trainer: pl.Trainer = instantiate(cfg.trainer, logger=loggers, callbacks=[ckpt])
     if dm.group_batches and trainer.world_size > 1:
         raise ValueError("data.group_batches=true batches whole episodes on one device; it has no distributed "
@@ -91,6 +101,11 @@ def train(cfg: DictConfig) -> dict:
     ckpt_path = ckpt_dir / "model.ckpt"
     if not ckpt_path.is_file():  # fast_dev_run disables checkpoint callbacks; keep the artefact anyway
         trainer.save_checkpoint(ckpt_path, weights_only=cfg.checkpoint.weights_only)
+    best_epoch = None
+    if select == "best" and ckpt.best_model_path:  # evaluate the kept epoch, not the last one
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        module.load_state_dict(state["state_dict"])
+        best_epoch = int(state["epoch"])
 
     if trainer.world_size > 1:  # DDP: evaluate once, on one device, so every sample is counted exactly once
         if trainer.global_rank != 0:
@@ -101,6 +116,12 @@ def train(cfg: DictConfig) -> dict:
     test, confusion, test_objects = evaluate(test_pred)
     rows = dm.test_set.index.set_index("sample_id").loc[test_pred["sample_id"]].reset_index()
     held_out = held_out_selection(test_pred["prob"], rows)  # None unless a candidate dataset
+    val = None  # the kept model on the validation split: what a sweep may choose hyper-parameters by
+    if dm.val_set is not None:
+        vp = predict(trainer, module, dm.val_dataloader())
+        p_val = vp["prob"].clip(1e-7, 1 - 1e-7)
+        bce = -(vp["label"] * np.log(p_val) + (1 - vp["label"]) * np.log(1 - p_val)).mean()
+        val = {**evaluate(vp)[0], "loss": float(bce)}
     unknown, preds = None, [test_pred]
     if dm.unknown_set is not None:
         unk_pred = predict(trainer, module, dm.unknown_dataloader()).assign(split="unknown")
@@ -109,10 +130,13 @@ def train(cfg: DictConfig) -> dict:
         preds.append(unk_pred)
     metrics = {
         "modality": cfg.modality.name, "modalities": module.modalities, "touch_source": dm.touch_source,
-        "n_samples": len(dm.train_set) + len(dm.test_set), "fold": dm.fold, "n_folds": dm.n_folds,
-        "seed": int(cfg.seed), "split_seed": dm.split_seed, "image_size": module.hparams.image_size,
-        "epochs": epochs, "n_train": len(dm.train_set), "train_counts": train_counts(dm.train_set.index),
-        "test": test, "per_object": test_objects, "unknown": unknown, "confusion": confusion,
+        "n_samples": len(dm.train_set) + len(dm.test_set) + len(dm.val_set or ()), "fold": dm.fold,
+        "n_folds": dm.n_folds, "seed": int(cfg.seed), "split_seed": dm.split_seed,
+        "image_size": module.hparams.image_size, "epochs": epochs, "n_train": len(dm.train_set),
+        "n_val": len(dm.val_set or ()), "checkpoint_select": select, "best_epoch": best_epoch,
+        # the baselines learn from every non-test row (training + validation)
+        "train_counts": train_counts(pd.concat([dm.train_set.index] + ([dm.val_set.index] if dm.val_set else []))),
+        "val": val, "test": test, "per_object": test_objects, "unknown": unknown, "confusion": confusion,
         **({"held_out_selection": held_out} if held_out is not None else {}),
         "checkpoint": str(ckpt_path), "dataset": str(dm.root), "wall_s": round(time.time() - t0, 1),
     }

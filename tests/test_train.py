@@ -335,3 +335,38 @@ def test_metrics_record_the_training_rows_per_object_and_label(tiny, tmp_path):
     assert on_disk == m["train_counts"] == expect
     assert sum(map(sum, on_disk.values())) == m["n_train"] == 32
     assert all(f + s > 0 for f, s in on_disk.values()) and len(on_disk) == rows["object_id"].nunique()
+
+
+def test_validation_split_comes_from_the_training_rows_only(tiny):
+    dm = GraspDataModule(tiny, ["depth"], n_samples=40, fold=1, split_seed=3, val_fraction=0.25)
+    dm.setup()
+    plain = GraspDataModule(tiny, ["depth"], n_samples=40, fold=1, split_seed=3)
+    plain.setup()
+    ids = {name: set(s.index["sample_id"]) for name, s in (("train", dm.train_set), ("val", dm.val_set),
+                                                          ("test", dm.test_set))}
+    # the test part is the one without a validation split; train + val are its training rows, a quarter held out
+    assert ids["test"] == set(plain.test_set.index["sample_id"])
+    assert ids["train"] | ids["val"] == set(plain.train_set.index["sample_id"])
+    assert not ids["train"] & ids["val"] and (len(ids["train"]), len(ids["val"])) == (24, 8)
+    assert next(iter(dm.val_dataloader()))["sample_id"].tolist()[0] in ids["val"]
+    assert plain.val_set is None and next(iter(plain.val_dataloader()))["sample_id"].tolist()[0] in ids["test"]
+    for bad in (0.3, 1.0, -0.1, True):
+        with pytest.raises(ValueError, match="data.val_fraction"):
+            GraspDataModule(tiny, ["depth"], val_fraction=bad)
+
+
+def test_best_checkpoint_needs_a_validation_split_and_is_what_is_evaluated(tiny, tmp_path):
+    with pytest.raises(ValueError, match="needs a validation split"):
+        train(_cfg(_tiny_overrides(tiny, tmp_path / "a", "modality=force", "checkpoint.select=best")))
+    over = [f"data.root={tiny}", f"output_dir={tmp_path / 'b'}", "modality=force", "data.num_workers=0",
+            "data.norm_samples=8", "data.val_fraction=0.25", "checkpoint.select=best", "model.lr_schedule=cosine",
+            "trainer.max_epochs=4", "trainer.accelerator=cpu", "trainer.enable_progress_bar=false",
+            "trainer.enable_model_summary=false"]
+    m = train(_cfg(over))
+    assert m["checkpoint_select"] == "best" and 0 <= m["best_epoch"] < 4 and m["n_val"] == m["val"]["n"] > 0
+    # the kept epoch is the one of lowest validation loss in the run's own log, and the checkpoint holds it
+    log = __import__("pandas").read_csv(tmp_path / "b" / "csv" / "metrics.csv").dropna(subset=["val/loss"])
+    assert m["best_epoch"] == int(log.loc[log["val/loss"].idxmin(), "epoch"])
+    assert m["val"]["loss"] == pytest.approx(log["val/loss"].min(), rel=1e-3)
+    # the baselines learn from every non-test row
+    assert sum(map(sum, m["train_counts"].values())) == m["n_train"] + m["n_val"]

@@ -15,6 +15,7 @@ logger:
   tensorboard: false  # CSV logs are always written
 checkpoint:
   weights_only: true  # no optimizer state: ~45 MB per trunk
+  select: last        # last | best (lowest val/loss on the validation split; needs data.val_fraction > 0)
 
 hydra:
   run:

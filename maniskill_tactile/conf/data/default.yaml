@@ -6,6 +6,7 @@ n_samples: null       # known-object budget N (null = all), drawn stratified by 
 fold: 0
 n_folds: 3
 test_fraction: 0.2    # fold k tests on the k-th of 1/test_fraction stratified parts
+val_fraction: 0.0     # 1/P of the training rows held out for checkpoint.select=best (0.125 -> 70/10/20); 0 = none
 split_seed: 0         # the same for every modality set, so they share splits
 batch_size: 32
 num_workers: 4

@@ -6,6 +6,7 @@ touch_source: ${data.touch_source}
 depth_replicate: false  # true: 1-channel inputs repeated to 3 channels; false: 1-channel first conv
 lr: 5.0e-4
 weight_decay: 0.0
+lr_schedule: null       # null = constant lr; cosine = per-step cosine decay to 0 over the fit
 hidden_dim: 256
 force_scale: log        # the force modality reads ln(newtons) (model.log_force: friction is a force/weight ratio); linear = newtons
 dropout: 0.0
