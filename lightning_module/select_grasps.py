@@ -31,7 +31,7 @@ from maniskill_tactile.dataset.card import collection_config
 from maniskill_tactile.dataset.index import objects_by_split, read_index
 from maniskill_tactile.envs.factory import make_env
 from maniskill_tactile.grasp_selection.config import SelectionConfig
-from maniskill_tactile.grasp_selection.deployable import ARMS, evaluate_deployable
+from maniskill_tactile.grasp_selection.deployable import arms_of, evaluate_deployable
 from maniskill_tactile.grasp_selection.online import evaluate_selection
 from maniskill_tactile.grasp_selection.results import gentle_summary, object_gain_interval, replay, replayable
 from maniskill_tactile.grasp_selection.rule import also_chooses
@@ -117,16 +117,23 @@ def result_name(protocol: str) -> str:
 
 
 def deployable_summary(result: dict) -> str:
+    levels = result.get("hold_forces")
     lines = [f"deployable grasp selection, k={result['k']}, margin={result['margin']}: candidates probed in one scene "
              "(no restore), only the chosen lifted; gains with 95 % intervals resampling whole objects"]
+    if levels:
+        lines.append(f"  hold forces {levels} N (a squeeze test per grasp), objective={result.get('objective')} "
+                     f"(tau={result.get('tau')}); arm success, and its mean commanded hold force")
+    arms = arms_of(result)
     for split, v in result["splits"].items():
-        rates = "  ".join(f"{arm}={v[f'{arm}_success']:.3f}" for arm in ARMS)
+        rates = "  ".join(f"{arm}={v[f'{arm}_success']:.3f}"
+                          + (f" ({v[f'{arm}_force']:.2f} N)" if f"{arm}_force" in v and levels else "") for arm in arms)
         gains = []
-        for over in ("first_choice", "first_valid"):
+        for over in [a for a in arms if a != "predictor"]:
             g = object_gain_interval(result, "predictor", over).get(split)
             if g is not None:
                 gains.append(f"vs {over} {100 * g[0]:+.1f} pp [{100 * g[1]:+.1f}, {100 * g[2]:+.1f}]")
-        lines.append(f"  {split:8s} episodes={v['episodes']:4d}  {rates}  " + "  ".join(gains)
+        lines.append(f"  {split:8s} episodes={v['episodes']:4d}  {rates}")
+        lines.append(f"  {'':8s} predictor " + "  ".join(gains)
                      + f"  sensed_disturbed_agreement={v['sensed_disturbed_agreement']:.2f}")
     return "\n".join(lines)
 

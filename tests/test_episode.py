@@ -192,3 +192,31 @@ def test_a_hold_in_units_of_the_weight_decides_alike_for_a_light_and_a_heavy_box
     assert [r.reject_reason for r in (light_firm, heavy_firm, heavy_weak)] == [[""]] * 3
     assert light_firm.label.tolist() == [True] and heavy_firm.label.tolist() == [True]
     assert heavy_weak.label.tolist() == [False]
+
+
+def test_squeeze_to_re_servos_a_held_grasp_without_opening(light):
+    # a squeeze test: grip the box at 2 N, then 8 N with the hand closed. The centred grasp on a rigid box puts
+    # each pad at the commanded force (as above); the gripper closes further, by the gel's and the finger drive's
+    # compliance, and the capture is re-taken at the new force
+    from maniskill_tactile.grasp.episode import (
+        execute_grasp,
+        lift_and_label,
+        plan_grasp,
+        reset_episode,
+        squeeze_to,
+    )
+
+    cfg = EpisodeConfig(hold_force_dist=HoldForce("fixed", 2.0))
+    cmd = reset_episode(light, [1])
+    ex = execute_grasp(light, plan_grasp(light, AnalyticPlanner()), cfg, cmd)
+    np.testing.assert_allclose(light.unwrapped.pad_forces()[0].numpy(), [2.0, 2.0], rtol=0.10)
+    w2, first_capture = ex.width.clone(), ex.data
+    assert squeeze_to(light, ex, 8.0, cfg) is ex
+    np.testing.assert_allclose(light.unwrapped.pad_forces()[0].numpy(), [8.0, 8.0], rtol=0.10)
+    assert ex.hold_force.tolist() == [8.0] and ex.data is not first_capture
+    assert float(ex.width[0]) < float(w2[0])
+    assert lift_and_label(light, ex, cfg).tolist() == [True]
+    # the legacy fixed-force servo has no commanded force to move
+    legacy = execute_grasp(light, plan_grasp(light, AnalyticPlanner()), EpisodeConfig(), reset_episode(light, [1]))
+    with pytest.raises(ValueError, match="hold_force_dist"):
+        squeeze_to(light, legacy, 8.0)

@@ -509,6 +509,17 @@ def test_gentle_choice_is_the_lowest_force_predicted_to_hold():
     assert choose_gentle(prob, valid, force, 0.0).tolist() == [3, 0, 2]  # everything qualifies: lowest force
 
 
+def test_first_sure_choice_stops_at_the_first_trusted_probe():
+    from maniskill_tactile.grasp_selection.rule import choose_first_sure
+
+    prob = np.array([[0.5, 0.95, 0.99], [0.3, 0.4, 0.2], [0.9, 0.95, 0.2]])
+    valid = np.array([[True, True, True], [True, True, False], [False, True, True]])
+    # row 0: index 1 is the first >= 0.9 (not the likelier 2); row 1: none -> the most likely selectable (1),
+    # not sure; row 2: index 0 is not selectable -> 1
+    chosen, sure = choose_first_sure(prob, valid, 0.9)
+    assert chosen.tolist() == [1, 1, 1] and sure.tolist() == [True, False, True]
+
+
 def test_gentle_summary_compares_with_the_strongest_fixed_force():
     from maniskill_tactile.grasp_selection.results import gentle_summary, replayable
 
@@ -539,6 +550,33 @@ def test_hold_force_levels_expand_every_grasp(light):
     selectable = np.array([x == "" for x in r.reject_reason[0]])
     assert selectable.any(), r.reject_reason
     assert r.hold_force[0, r.chosen[0]] == r.hold_force[0][selectable].min()  # tau 0: the gentlest selectable
+
+
+@pytest.mark.sim
+def test_deployable_force_levels_squeeze_each_grasp_and_lift_the_gentlest(light):
+    from maniskill_tactile.grasp_selection.deployable import FORCE_ARMS, deployed_episode
+
+    # levels given unsorted: the squeeze test climbs them in order, so candidates are (grasp 0 at 1, 4 N, grasp 1 ...)
+    cfg = SelectionConfig(k=2, candidate_noise=dataclasses.asdict(CANDIDATES), hold_forces=[4.0, 1.0],
+                          objective="gentle", tau=0.0, episode={"hold_force_dist": {"low": 2.5}}, progress=False)
+    r = deployed_episode(light, YawPredictor(), AnalyticPlanner(), [11], cfg)
+    assert r["probability"].shape == (1, 4) and r["hold_force"].tolist() == [[1.0, 4.0, 1.0, 4.0]]
+    # each capture at its level: the weaker pad near the commanded force (the centred box carries it on both)
+    np.testing.assert_allclose(r["mean_pad_force"][0], [1.0, 4.0, 1.0, 4.0], rtol=0.25)
+    valid = np.array([x == "" for x in r["reason"][0]])
+    assert valid.reshape(2, 2).all(1).any(), r["reason"]  # levels of one grasp share the close's verdict
+    assert r["hold_force"][0, r["chosen"][0]] == 1.0  # tau 0: the gentlest selectable candidate
+    g = int(np.argmax(valid.reshape(2, 2).any(1)))
+    assert int(r["first_valid"][0]) == 2 * g + 1  # the first valid grasp, where its squeeze test ends (4 N)
+    assert set(r["labels"]) == set(r["arm_force"]) == set(FORCE_ARMS)
+    assert r["arm_force"]["first_choice"].tolist() == [2.5] and r["arm_force"]["strongest_fixed"].tolist() == [4.0]
+    assert r["arm_force"]["predictor"].tolist() == [1.0] and r["arm_force"]["first_valid"].tolist() == [4.0]
+    assert all(bool(r["labels"][a][0]) for a in FORCE_ARMS), r["labels"]  # 0.1 kg holds at 1 N (test_episode)
+    # the sequential robot: with tau 0 it stops at the first valid probe (that grasp at 1 N) and lifts it as held
+    seq = deployed_episode(light, YawPredictor(), AnalyticPlanner(), [11],
+                           dataclasses.replace(cfg, objective="first_sure"))
+    assert int(seq["chosen"][0]) == 2 * g and seq["lifted_as_held"].tolist() == [True]
+    assert seq["arm_force"]["predictor"].tolist() == [1.0] and bool(seq["labels"]["predictor"][0])
 
 
 @pytest.mark.sim

@@ -371,13 +371,7 @@ def execute_grasp(
     t = time.perf_counter()
     n_min = max(1, int(round(cfg.hold_time / dt)))
     if squeeze:
-        # at least hold_time, then until the force is within the tolerance: a 2 -> 20 N ramp takes ~0.2 s, and
-        # the fixed 0.15 s at <= 1 N per step captured 4 N / 8 N for a commanded 10 N (issue 14)
-        for i in range(max(n_min, int(round(cfg.hold_max_time / dt)))):
-            step(cmd.action(grasp_q, hold_w))
-            hold_w, settled = _squeeze_servo(base, cmd, cfg, hold_w, hold_force)
-            if settled.all() and i + 1 >= n_min:
-                break
+        hold_w = _settle_squeeze(base, cmd, cfg, step, grasp_q, hold_w, hold_force)
     else:
         for _ in range(n_min):
             step(cmd.action(grasp_q, hold_w))
@@ -390,6 +384,41 @@ def execute_grasp(
         grasp, data, width, obj_pose, grasp_q, hold_w, unstable, disturbed, cmd, hold_force, squeeze, reached,
         close_deformed, close_forces,
     )
+
+
+def _settle_squeeze(base, cmd: Commander, cfg: EpisodeConfig, step, grasp_q, hold_w, hold_force) -> torch.Tensor:
+    """Hold with the HoldForce servo for at least hold_time, then until the force is within the tolerance (or
+    hold_max_time): a 2 -> 20 N ramp takes ~0.2 s, and the fixed 0.15 s at <= 1 N per step captured 4 N / 8 N for
+    a commanded 10 N (issue 14). Returns the servo's width target."""
+    dt = base.control_timestep
+    n_min = max(1, int(round(cfg.hold_time / dt)))
+    for i in range(max(n_min, int(round(cfg.hold_max_time / dt)))):
+        step(cmd.action(grasp_q, hold_w))
+        hold_w, settled = _squeeze_servo(base, cmd, cfg, hold_w, hold_force)
+        if settled.all() and i + 1 >= n_min:
+            break
+    return hold_w
+
+
+def squeeze_to(env, ex: GraspExecution, force, config: EpisodeConfig | None = None,
+               timings: dict[str, float] | None = None) -> GraspExecution:
+    """Re-servo a held grasp to a new hold force (N, a float or [B]) without opening the hand, then capture again:
+    a robot's squeeze test, one probe per force level. Updates and returns `ex` (its sample, width, object pose,
+    hold force); the close, and so the validity rule's close-time reading, stay those of `execute_grasp`."""
+    if not ex.squeeze_servo:
+        raise ValueError("squeeze_to needs a grasp executed with a HoldForce (EpisodeConfig.hold_force_dist)")
+    cfg = config or EpisodeConfig()
+    base = env.unwrapped
+    timings = {} if timings is None else timings
+    t = time.perf_counter()
+    ex.hold_force = torch.as_tensor(force, dtype=torch.float32, device=base.device).expand(base.num_envs).clone()
+    ex.hold_w = _settle_squeeze(base, ex.commander, cfg, _stepper(base, ex.unstable), ex.grasp_q, ex.hold_w,
+                                ex.hold_force)
+    ex.data = base.capture_sample()
+    ex.width = base.gripper_width()
+    ex.obj_pose = base.obj.pose.raw_pose.clone()
+    timings["sense"] = timings.get("sense", 0.0) + time.perf_counter() - t
+    return ex
 
 
 def _open_width(grasp: Grasp, cfg: EpisodeConfig, cmd: Commander) -> torch.Tensor:

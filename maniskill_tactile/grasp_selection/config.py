@@ -22,7 +22,7 @@ from .rule import check_skip_reasons
 SPLITS = ("known", "unknown")
 CANDIDATE_SOURCES = ("perturb", "detector")
 PROTOCOLS = ("restore", "deployable")
-OBJECTIVES = ("likely", "gentle")
+OBJECTIVES = ("likely", "gentle", "first_sure")
 
 
 @dataclass
@@ -48,10 +48,12 @@ class SelectionConfig:
     ``_target_`` dict."""
     hold_forces: list[float] | None = None
     """Hold-force levels (N): every grasp candidate is also tried at each, so K grasps give K x len(hold_forces)
-    candidates (grasp-major); None = each candidate holds the episode's own force."""
+    candidates (grasp-major); None = each candidate holds the episode's own force. In the deployable protocol each
+    grasp is closed once and squeezed up through the levels (sorted ascending), one capture per level."""
     objective: str = "likely"
     """"likely": the most likely to hold (`choose`); "gentle": the lowest hold force whose P(success) >= `tau`
-    (`choose_gentle`; needs hold_forces)."""
+    (`choose_gentle`; needs hold_forces); "first_sure": the first candidate in probe order with P(success) >= `tau`
+    (`choose_first_sure`; in the deployable protocol it is lifted as held, with no further probes)."""
     tau: float = 0.8
     """P(success) a gentle choice must reach."""
     protocol: str = "restore"
@@ -116,8 +118,6 @@ class SelectionConfig:
             raise ValueError(f"SelectionConfig.hold_forces must be a non-empty list of forces > 0 N, got {self.hold_forces!r}")
         if not 0.0 <= self.tau <= 1.0:
             raise ValueError(f"SelectionConfig.tau must be in [0, 1], got {self.tau!r}")
-        if self.hold_forces and self.protocol != "restore":
-            raise ValueError("SelectionConfig.hold_forces needs protocol='restore'")
         if self.protocol not in PROTOCOLS:
             raise ValueError(f"SelectionConfig.protocol must be one of {PROTOCOLS}, got {self.protocol!r}")
         if self.candidates not in CANDIDATE_SOURCES:

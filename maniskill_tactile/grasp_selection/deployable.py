@@ -17,10 +17,26 @@ same scene; a robot runs one of them):
 
 The first-valid arm reuses the predictor's probe sequence: its physics up to the first valid capture is the same
 sequence, so its lift starts from that capture's saved state (restores are exact).
+
+With ``hold_forces`` (force levels, N) each probe is a squeeze test: close to the paper's 2 N, hold at the lowest
+level, capture, then squeeze up to each further level (`squeeze_to`, the hand stays closed) and capture again, so
+K grasps give K x L candidates (grasp-major) for the price of K closes. The arms become:
+
+- *first choice*: the planner's first grasp at the episode's own hold force (the dataset's distribution), no probing;
+- *strongest fixed*: the planner's first grasp at the highest level, no probing -- the cheap alternative to
+  asking a predictor which force holds;
+- *first valid*: the first grasp the touch rule keeps, lifted where its squeeze test ends (the highest level);
+- *predictor*: the run's objective over all K x L candidates -- "likely" (`choose`) or "gentle" (`choose_gentle`:
+  the lowest force predicted to hold with P >= tau) -- grasped again at the chosen force and lifted.
+
+``objective="first_sure"`` (with or without levels) is the sequential robot: it stops at the first probe predicted to
+hold (P >= tau, touch-valid) and lifts it as held, from that capture; only where no probe reaches tau is the most
+likely one grasped again after all probes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import closing
@@ -32,6 +48,7 @@ from tqdm import tqdm
 
 from maniskill_tactile import keys
 from maniskill_tactile.grasp.episode import (
+    HoldForce,
     episode_sample,
     execute_grasp,
     lift_and_label,
@@ -41,21 +58,35 @@ from maniskill_tactile.grasp.episode import (
     release_and_retreat,
     reset_episode,
     sensed_disturbance,
+    squeeze_to,
 )
 from maniskill_tactile.grasp.planner import GraspPlanner
 
 from .config import SelectionConfig
 from .online import Predictor, candidate_grasps, detector_candidates, episode_batches, object_envs
-from .rule import check_skip_reasons, choose, selectable_mask
+from .rule import check_skip_reasons, choose, choose_first_sure, choose_gentle, selectable_mask
 
 log = logging.getLogger(__name__)
 
 ARMS = ("first_choice", "first_valid", "predictor")
+FORCE_ARMS = ("first_choice", "strongest_fixed", "first_valid", "predictor")  # the arms with hold_forces
+
+
+def arms_of(result_or_episode: Mapping) -> tuple[str, ...]:
+    """The arms a deployable result (or one of its episodes) has: FORCE_ARMS with hold_forces, else ARMS."""
+    has = "strongest_fixed_label" in result_or_episode or bool(result_or_episode.get("hold_forces"))
+    return FORCE_ARMS if has else ARMS
+
+
+def _at(episode, force: float):
+    """The episode settings holding one fixed force (N)."""
+    return dataclasses.replace(episode, hold_force_dist=HoldForce("fixed", float(force)))
 
 
 def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: list[int], cfg: SelectionConfig) -> dict:
-    """One batch of deployable-protocol episodes; per sub-scene lists of K probe results and the three arms."""
+    """One batch of deployable-protocol episodes; per sub-scene lists of the probes' results and the arms."""
     episode = cfg.episode_config()
+    levels = sorted(float(f) for f in cfg.hold_forces) if cfg.hold_forces else None
     base = env.unwrapped
     cmd = reset_episode(env, seeds)
     first = plan_grasp(env, planner, cfg.first_choice_perturbation(), seeds)
@@ -64,50 +95,71 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         cands = detector_candidates(env, planner, first, cfg.k)
     else:
         cands = candidate_grasps(first, cfg.k, cfg.candidate_perturbation(), seeds)
+    n_lv = len(levels) if levels else 1
 
-    # arm 1: the first choice, lifted straight away
+    # arm 1: the first choice, lifted straight away at the episode's own force
     ex = execute_grasp(env, cands[0], episode, cmd, seeds=seeds)
-    first_label = lift_and_label(env, ex, episode).cpu().numpy().astype(bool)
+    labels = {"first_choice": lift_and_label(env, ex, episode).cpu().numpy().astype(bool)}
+    arm_force = {"first_choice": ex.hold_force.cpu().numpy().astype(np.float64)}
+    if levels:  # and at the strongest level
+        base.restore_episode_state(start)
+        ex = execute_grasp(env, cands[0], _at(episode, levels[-1]), cmd, seeds=seeds)
+        labels["strongest_fixed"] = lift_and_label(env, ex, episode).cpu().numpy().astype(bool)
+        arm_force["strongest_fixed"] = np.full(len(seeds), levels[-1])
 
-    # the probe sequence, no restores between probes
+    # the probe sequence, no restores between probes; with levels, a squeeze test per grasp
     base.restore_episode_state(start)
     view = overhead_object_points(env)
-    probs, touch_reasons, sensed, true_disturbed, captures, forces = [], [], [], [], [], []
+    probs, touch_reasons, sensed, true_disturbed, captures, forces, hold = [], [], [], [], [], [], []
     for cand in cands:
-        ex = execute_grasp(env, cand, episode, cmd, seeds=seeds)
-        captures.append((base.save_episode_state(), ex, ex.unstable.clone()))
-        batch = episode_sample(env, seeds, ex, torch.zeros_like(ex.unstable))
-        batch.pop(keys.LABEL)
-        probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
-        forces.append(np.asarray(batch[keys.PAD_FORCE], dtype=np.float64).mean(1))
-        true_disturbed.append(ex.disturbed.cpu().numpy().copy())
-        ex.disturbed = torch.zeros_like(ex.disturbed)  # the touch rule: what is known at the capture
-        touch_reasons.append(reject_reasons(ex, episode))
+        ex = execute_grasp(env, cand, _at(episode, levels[0]) if levels else episode, cmd, seeds=seeds)
+        for li in range(n_lv):
+            if li:
+                squeeze_to(env, ex, levels[li], episode)
+            captures.append((base.save_episode_state(), dataclasses.replace(
+                ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone(), hold_force=ex.hold_force.clone())))
+            batch = episode_sample(env, seeds, ex, torch.zeros_like(ex.unstable))
+            batch.pop(keys.LABEL)
+            probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
+            forces.append(np.asarray(batch[keys.PAD_FORCE], dtype=np.float64).mean(1))
+            hold.append(ex.hold_force.cpu().numpy().astype(np.float64))
+            true_disturbed.append(ex.disturbed.cpu().numpy().copy())
+            known = dataclasses.replace(ex, disturbed=torch.zeros_like(ex.disturbed))  # what is known at the capture
+            touch_reasons.append(reject_reasons(known, episode))
         release_and_retreat(env, ex, episode)
         after = overhead_object_points(env)
-        sensed.append(sensed_disturbance(view, after, episode).cpu().numpy())
+        sensed += [sensed_disturbance(view, after, episode).cpu().numpy()] * n_lv
         view = after
     end = base.save_episode_state()  # all probes done, arm parked: where the predictor's robot now stands
-    prob = np.stack(probs, 1)
+    prob, hold_force = np.stack(probs, 1), np.stack(hold, 1)
     reason = [list(r) for r in zip(*touch_reasons, strict=True)]
     valid = selectable_mask(reason, check_skip_reasons(cfg.skip_reasons))
-    chosen = choose(prob, valid, cfg.margin)[1]
+    held = np.zeros(len(seeds), dtype=bool)  # the choice is lifted as held at its capture (first_sure)
+    if cfg.objective == "gentle":
+        chosen = choose_gentle(prob, valid, hold_force, cfg.tau)
+    elif cfg.objective == "first_sure":
+        chosen, held = choose_first_sure(prob, valid, cfg.tau)
+    else:
+        chosen = choose(prob, valid, cfg.margin)[1]
 
-    # arm 2: the first touch-valid probe, lifted from its own capture (the predictor's sequence up to there)
-    first_valid = np.where(valid.any(1), valid.argmax(1), 0)
-    fv_label = np.zeros(len(seeds), dtype=bool)
-    for j in np.unique(first_valid):
-        snap, ex, unstable = captures[j]
-        base.restore_episode_state(snap)
-        ex.unstable = unstable.clone()  # as it was at the capture (the release stepped it on)
-        fv_label = np.where(first_valid == j, lift_and_label(env, ex, episode).cpu().numpy(), fv_label)
+    # arm: the first touch-valid grasp, lifted from its own last capture (the predictor's sequence up to there)
+    gvalid = valid.reshape(len(seeds), len(cands), n_lv)
+    first_grasp = np.where(gvalid.any(2).any(1), gvalid.any(2).argmax(1), 0)
+    last_level = n_lv - 1 - gvalid[np.arange(len(seeds)), first_grasp][:, ::-1].argmax(1)
+    first_valid = first_grasp * n_lv + last_level
+    labels["first_valid"] = _lift_captures(env, captures, first_valid, episode)
 
-    # arm 3: after all probes, grasp the chosen candidate again and lift it
-    pred_label = np.zeros(len(seeds), dtype=bool)
-    for j in np.unique(chosen):
+    # arm: the predictor's choice -- lifted as held where the robot stopped probing there (first_sure), else
+    # grasped again (at its force) after all probes and lifted
+    labels["predictor"] = _lift_captures(env, captures, np.where(held, chosen, -1), episode)
+    for j in np.unique(chosen[~held]):
         base.restore_episode_state(end)
-        ex = execute_grasp(env, cands[j], episode, cmd, seeds=seeds)
-        pred_label = np.where(chosen == j, lift_and_label(env, ex, episode).cpu().numpy(), pred_label)
+        cand_cfg = _at(episode, levels[j % n_lv]) if levels else episode
+        ex = execute_grasp(env, cands[j // n_lv], cand_cfg, cmd, seeds=seeds)
+        labels["predictor"] = np.where(~held & (chosen == j), lift_and_label(env, ex, episode).cpu().numpy(),
+                                       labels["predictor"])
+    rows = np.arange(len(seeds))
+    arm_force["first_valid"], arm_force["predictor"] = hold_force[rows, first_valid], hold_force[rows, chosen]
     return {
         "seeds": [int(s) for s in seeds],
         "probability": prob,
@@ -115,16 +167,32 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         "sensed_disturbed": np.stack(sensed, 1),
         "true_disturbed": np.stack(true_disturbed, 1),
         "mean_pad_force": np.stack(forces, 1),
+        "hold_force": hold_force if levels else None,
         "chosen": chosen,
+        "lifted_as_held": held,
         "first_valid": first_valid,
-        "labels": {"first_choice": first_label, "first_valid": fv_label, "predictor": pred_label},
+        "labels": labels,
+        "arm_force": arm_force,
     }
+
+
+def _lift_captures(env, captures: list, index: np.ndarray, episode) -> np.ndarray:
+    """[B] bool lift labels of sub-scene i lifted from capture ``index[i]`` (its saved state and execution, as
+    held there: the probe sequence up to it is the same physics); False where index is -1."""
+    base = env.unwrapped
+    out = np.zeros(len(index), dtype=bool)
+    for j in np.unique(index[index >= 0]):
+        snap, ex = captures[j]
+        base.restore_episode_state(snap)
+        ex = dataclasses.replace(ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone())  # lift a copy
+        out = np.where(index == j, lift_and_label(env, ex, episode).cpu().numpy(), out)
+    return out
 
 
 def _entries(r: dict, n: int) -> list[dict]:
     out = []
     for i in range(n):
-        out.append({
+        e = {
             "seed": r["seeds"][i],
             "probability": [round(float(x), 6) for x in r["probability"][i]],
             "reason": list(r["reason"][i]),
@@ -132,19 +200,28 @@ def _entries(r: dict, n: int) -> list[dict]:
             "true_disturbed": [bool(x) for x in r["true_disturbed"][i]],
             "mean_pad_force": [round(float(x), 4) for x in r["mean_pad_force"][i]],
             "chosen": int(r["chosen"][i]),
+            "lifted_as_held": bool(r["lifted_as_held"][i]),
             "first_valid": int(r["first_valid"][i]),
-            **{f"{arm}_label": int(r["labels"][arm][i]) for arm in ARMS},
-        })  # fmt: skip
+            **{f"{arm}_label": int(v[i]) for arm, v in r["labels"].items()},
+            **{f"{arm}_force": round(float(v[i]), 4) for arm, v in r["arm_force"].items()},
+        }  # fmt: skip
+        if r["hold_force"] is not None:
+            e["hold_force"] = [round(float(x), 4) for x in r["hold_force"][i]]
+        out.append(e)
     return out
 
 
 def deployable_rates(episodes: list[dict]) -> dict[str, Any]:
-    """Episode count, each arm's lift success, and how often the sensed disturbance agreed with the simulator's."""
+    """Episode count, each arm's lift success and mean commanded hold force (N), and how often the sensed
+    disturbance agreed with the simulator's."""
     n = len(episodes)
     out: dict[str, Any] = {"episodes": n}
-    for arm in ARMS:
+    for arm in arms_of(episodes[0]) if n else ARMS:
         out[f"{arm}_success"] = float(np.mean([e[f"{arm}_label"] for e in episodes])) if n else float("nan")
+        if n and f"{arm}_force" in episodes[0]:
+            out[f"{arm}_force"] = float(np.mean([e[f"{arm}_force"] for e in episodes]))
     out["chose_first_share"] = float(np.mean([e["chosen"] == 0 for e in episodes])) if n else float("nan")
+    out["lifted_as_held_share"] = float(np.mean([e.get("lifted_as_held", False) for e in episodes])) if n else float("nan")
     pairs = [(s, t) for e in episodes for s, t in zip(e["sensed_disturbed"], e["true_disturbed"], strict=True)]
     out["sensed_disturbed_agreement"] = float(np.mean([s == t for s, t in pairs])) if pairs else float("nan")
     return out
@@ -164,7 +241,9 @@ def evaluate_deployable(
     bar = tqdm(total=cfg.episodes * sum(len(v) for v in splits.values()), desc="deployable selection",
                unit="episode", disable=not cfg.progress)  # fmt: skip
     out: dict = {"protocol": "deployable", "splits": {}, "k": int(cfg.k), "seed": int(cfg.seed),
-                 "episodes_per_object": int(cfg.episodes), "margin": float(cfg.margin)}  # fmt: skip
+                 "episodes_per_object": int(cfg.episodes), "margin": float(cfg.margin),
+                 "hold_forces": sorted(float(f) for f in cfg.hold_forces) if cfg.hold_forces else None,
+                 "objective": cfg.objective, "tau": float(cfg.tau)}  # fmt: skip
     everything: dict[str, list] = {split: [] for split in splits}
     per_object: dict[str, dict] = {split: {} for split in splits}
     with closing(object_envs(env_factory, splits)) as envs:  # an error closes the env at once, not at GC

@@ -44,7 +44,14 @@ from maniskill_tactile.seeds import derive_seed
 
 from .config import SelectionConfig
 from .results import RATES, episode_entries, episode_rows, rates
-from .rule import SelectionResult, check_skip_reasons, choose, choose_gentle, selectable_mask
+from .rule import (
+    SelectionResult,
+    check_skip_reasons,
+    choose,
+    choose_first_sure,
+    choose_gentle,
+    selectable_mask,
+)
 
 log = logging.getLogger(__name__)
 
@@ -162,8 +169,10 @@ def select_grasps(
     hold_force = np.stack(forces, axis=1)  # [B,K]
     if objective == "gentle":
         chosen = choose_gentle(prob, selectable, hold_force, tau)
+    elif objective == "first_sure":
+        chosen = choose_first_sure(prob, selectable, tau)[0]
     elif objective != "likely":
-        raise ValueError(f"objective must be 'likely' or 'gentle', got {objective!r}")
+        raise ValueError(f"objective must be 'likely', 'gentle' or 'first_sure', got {objective!r}")
     return SelectionResult(
         seeds=[int(s) for s in seeds],
         object_id=list(base.sub_object_ids),

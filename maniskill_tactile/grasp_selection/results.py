@@ -156,7 +156,7 @@ def rule_of(result: dict) -> dict:
     # results written before the planner and candidate source were configurable used these
     rule.update(planner=config.get("planner", "analytic"), candidates=config.get("candidates", "perturb"))
     objective = result.get("objective", "likely")
-    rule.update(objective=objective, tau=result.get("tau") if objective == "gentle" else None,
+    rule.update(objective=objective, tau=result.get("tau") if objective != "likely" else None,
                 hold_forces=result.get("hold_forces"))  # fmt: skip
     return rule
 

@@ -40,6 +40,16 @@ def choose_gentle(prob: np.ndarray, valid: np.ndarray, force: np.ndarray, tau: f
     return np.where(sure.any(1), key.argmin(1), score.argmax(1))
 
 
+def choose_first_sure(prob: np.ndarray, valid: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """([B] chosen index, [B] bool sure): the first selectable candidate, in probe order, with P(success) >= `tau`
+    -- a robot that stops probing there and lifts what it holds (with force levels, the gentlest level of the
+    first grasp it trusts); where none reaches `tau`, the most likely selectable one (as `choose` with margin 0)
+    and sure is False."""
+    score = np.where(valid | ~valid.any(1, keepdims=True), prob, -np.inf)
+    sure = score >= tau
+    return np.where(sure.any(1), sure.argmax(1), score.argmax(1)), sure.any(1)
+
+
 def selectable_mask(reasons: list[list[str]], skip: Sequence[str] = keys.REJECT_REASONS) -> np.ndarray:
     """[B][K] reject reasons -> [B,K] bool, True where the candidate was kept ("") or its reason is not in `skip`."""
     return np.array([[r == "" or r not in skip for r in row] for row in reasons], dtype=bool)
