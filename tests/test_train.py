@@ -370,3 +370,11 @@ def test_best_checkpoint_needs_a_validation_split_and_is_what_is_evaluated(tiny,
     assert m["val"]["loss"] == pytest.approx(log["val/loss"].min(), rel=1e-3)
     # the baselines learn from every non-test row
     assert sum(map(sum, m["train_counts"].values())) == m["n_train"] + m["n_val"]
+
+
+def test_the_regularised_cpu_experiment_selects_on_its_own_validation_split(tiny, tmp_path):
+    cfg = _cfg(_tiny_overrides(tiny, tmp_path, "experiment=cpu_regularised", "modality=vision"))
+    assert cfg.checkpoint.select == "best" and cfg.data.val_fraction > 0 and cfg.model.augment.hflip > 0
+    m = train(cfg)
+    # (fast_dev_run predicts one batch of each split)
+    assert m["checkpoint_select"] == "best" and m["n_val"] > 0 and 0 < m["val"]["n"] <= m["n_val"]
