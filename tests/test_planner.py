@@ -196,3 +196,28 @@ def test_a_wide_flat_box_is_not_mistaken_for_a_rim():
     g = AnalyticPlanner(stride=1).plan(depth, k, c2w)
     assert torch.allclose(g.center[0, :2], torch.zeros(2), atol=0.003)  # centred, not at an edge
     assert float(g.quality) == 0.0  # and honestly reported as not fitting
+
+
+def test_analytic_planner_keeps_a_width_step_out_from_under_the_pads():
+    # a flat screwdriver, lying: a 40 x 36 mm handle, 25 mm tall, on an 88 x 8 mm shaft, 12 mm tall (x in
+    # [-88, 0]). The footprint's centroid lies ~1 mm from the step, so pads centred there (20 mm wide) press the
+    # handle's end with their side edge, outside the imaged gel, with nothing in front of the gel (issue 15: the
+    # flat screwdriver and scissors scans). The grasp must sit on a section that stays flat under the pads.
+    handle = (0.025, lambda xy: (xy[..., 0] >= 0.0) & (xy[..., 0] <= 0.04) & (xy[..., 1].abs() <= 0.018))
+    shaft = (0.012, lambda xy: (xy[..., 0] >= -0.088) & (xy[..., 0] <= 0.0) & (xy[..., 1].abs() <= 0.004))
+    depth, k, c2w = _layered_depth([shaft, handle])
+    planner = AnalyticPlanner(stride=1)
+    g = planner.plan(depth, k, c2w)
+    x = float(g.center[0, 0])
+    pixel = CAM_H / 362.0
+    # the 20 mm pads lie on one section but for at most a fifth of their width (before: centred on the step)
+    assert abs(x) >= 0.010 - 0.2 * 0.020
+    assert abs(float(g.center[0, 1])) < 0.003  # centred across the bar
+    on_handle = x > 0
+    local_width, local_top = (0.036, 0.025) if on_handle else (0.008, 0.012)
+    assert float(g.width) == pytest.approx(local_width + planner.width_margin, abs=2 * pixel)
+    # the recorded top is the one under the pads (the perturbation keeps the pads overlapping *that*)
+    assert float(g.height) == pytest.approx(local_top, abs=1e-4)
+    # and a plain box is still grasped at its centroid
+    box = AnalyticPlanner(stride=1).plan(*_box_depth((0.01, -0.02), 0.5, length=0.12, width=0.03, height=0.02))
+    assert torch.allclose(box.center[0, :2], torch.tensor([0.01, -0.02]), atol=0.003)

@@ -90,6 +90,54 @@ class AnalyticPlanner(GraspPlanner):
     level_quantile: float = 0.5  # the grasp level is this quantile of the object pixels' heights (1 = the very top)
     rim_band: float = 0.006  # a too-wide object's wall/rim = its pixels within this of its top, m
     rim_strip: float = 0.01  # half-width of the strip along the closing line in which the wall is measured, m
+    flat_window: float = 0.015
+    """half-length along the object's long axis over which the pads must meet its side, m: the pad's half-width
+    (10 mm) plus half the perturbation's 1 cm sigma. Where the footprint's cross-section changes within it (a
+    screwdriver's handle flaring, the scissors' blades meeting their loops) a flat pad rests on the widest end of
+    it with its side edge, outside the imaged gel, so the grasp moves along the axis to a section that stays flat."""
+    flat_bin: float = 0.003  # m: the cross-section is measured in slices of this length along the long axis
+    flat_tolerance: float = 0.001
+    """m: mean step of the cross-section's sides under the pads that is still "flat" (the gel images a surface
+    1-3 mm in front of it when pressed, docs/tactile.md), so boxes, cans and bottles keep their centroid grasp"""
+    flat_shift_cost: float = 0.02  # m of mean step that moving the grasp 1 m from the centroid costs (1 mm per 5 cm)
+
+    def _flat_section(self, mask, along, proj, pixel) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Where along the long axis to grasp: ([B] position from the centroid, [B] lo, [B] hi of the footprint
+        across the closing direction under the pads), m.
+
+        The footprint is cut into ``flat_bin`` slices along the long axis, each with its extent [lo, hi] across.
+        Pads centred on slice c span the slices within ``flat_window``; they close onto the widest of them (the
+        window's envelope), and a slice whose side lies ``d`` inside the envelope stands ``d`` off the gel. The
+        grasp takes the slice minimising ``max(mean d - flat_tolerance - pixel, 0) + flat_shift_cost * |offset|``
+        (``pixel`` [B]: the depth image's pixel size on the object, its quantisation of the sides): the centroid
+        whenever the section there is flat (a box: unchanged), else the nearest flat section."""
+        b = mask.shape[0]
+        k = max(1, int(round(self.flat_window / self.flat_bin)))
+        amax = float(torch.where(mask, along.abs(), torch.zeros_like(along)).amax()) if mask.any() else 0.0
+        half = int(math.ceil(amax / self.flat_bin)) + 1
+        nb = 2 * half + 1  # slice `half` is centred on the centroid
+        idx = (torch.round(along / self.flat_bin).long() + half).clamp(0, nb - 1)
+        idx = torch.where(mask, idx, torch.full_like(idx, nb))  # unmasked points go to a dropped slice
+        inf = torch.full((b, nb + 1), float("inf"), dtype=proj.dtype, device=proj.device)
+        lo = inf.scatter_reduce(1, idx, proj, "amin")[:, :nb]
+        hi = (-inf).scatter_reduce(1, idx, proj, "amax")[:, :nb]
+        occ = torch.isfinite(lo)
+        # windows of 2k+1 slices around each slice (padding: empty slices)
+        lo_w = torch.nn.functional.pad(lo, (k, k), value=float("inf")).unfold(1, 2 * k + 1, 1)  # [B,nb,2k+1]
+        hi_w = torch.nn.functional.pad(hi, (k, k), value=-float("inf")).unfold(1, 2 * k + 1, 1)
+        occ_w = torch.nn.functional.pad(occ, (k, k), value=False).unfold(1, 2 * k + 1, 1)
+        env_lo, env_hi = lo_w.amin(-1), hi_w.amax(-1)
+        step = torch.where(occ_w, (env_hi[..., None] - hi_w) + (lo_w - env_lo[..., None]), torch.zeros_like(lo_w))
+        mean_step = step.sum(-1) / occ_w.sum(-1).clamp(min=1) / 2  # per side
+        offset = (torch.arange(nb, device=proj.device, dtype=proj.dtype) - half) * self.flat_bin
+        cost = (mean_step - self.flat_tolerance - pixel[:, None]).clamp(min=0.0) + self.flat_shift_cost * offset.abs()
+        cost = torch.where(occ, cost, torch.full_like(cost, float("inf")))
+        best = cost.argmin(1, keepdim=True)
+        found = occ.any(1)
+        s = torch.where(found, offset[best[:, 0]], torch.zeros_like(offset[best[:, 0]]))
+        f_lo = torch.where(found, env_lo.gather(1, best)[:, 0], torch.zeros_like(s))
+        f_hi = torch.where(found, env_hi.gather(1, best)[:, 0], torch.zeros_like(s))
+        return s, f_lo, f_hi
 
     def plan(self, depth, intrinsic, cam2world) -> Grasp:
         if self.stride > 1:
@@ -114,22 +162,29 @@ class AnalyticPlanner(GraspPlanner):
         proj = ((xy - mean[:, None]) * minor[:, None]).sum(-1)
         lo = torch.where(mask, proj, torch.full_like(proj, float("inf"))).amin(1)
         hi = torch.where(mask, proj, torch.full_like(proj, -float("inf"))).amax(1)
-        # centre across the narrow axis on the footprint's middle, not the (view-biased) centroid
-        centre_xy = mean + minor * ((lo + hi) / 2)[:, None]
-        width = (hi - lo).clamp(min=0.0)
+        # along the long axis: at the centroid unless the cross-section changes under the pads there
+        # (`_flat_section`); across it: on the middle of that section, not the (view-biased) centroid
+        major = evecs[..., 1]
+        along = ((xy - mean[:, None]) * major[:, None]).sum(-1)
+        pixel = torch.where(mask, d, torch.full_like(d, float("nan"))).nanmedian(1).values / intrinsic[:, 0, 0]
+        flat_s, flat_lo, flat_hi = self._flat_section(mask, along, proj, torch.nan_to_num(pixel, nan=0.0))
+        centre_xy = mean + major * flat_s[:, None] + minor * ((flat_lo + flat_hi) / 2)[:, None]
+        width = (flat_hi - flat_lo).clamp(min=0.0)
+        # the object's top and grip level are those under the pads (a blade beside a taller pivot: the blade's)
+        under = mask & ((along - flat_s[:, None]).abs() <= self.flat_window)
+        under = torch.where(under.any(1, keepdim=True), under, mask)
         z = torch.nan_to_num(pts[..., 2], nan=-1.0)
-        top = torch.where(mask, z, torch.full_like(z, -1.0)).amax(1).clamp(min=self.table_z)
+        top = torch.where(under, z, torch.full_like(z, -1.0)).amax(1).clamp(min=self.table_z)
         # the level the pads grip: a thin neck or cap sticking up from a bottle's body covers little of the
         # footprint, so a height quantile of the object pixels finds the body's top (a box: its top, unchanged)
-        level = torch.nanquantile(torch.where(mask, z, torch.full_like(z, float("nan"))), self.level_quantile, dim=1)
+        level = torch.nanquantile(torch.where(under, z, torch.full_like(z, float("nan"))), self.level_quantile, dim=1)
         level = torch.nan_to_num(level, nan=0.0).clamp(min=self.table_z)
+        rim_top = torch.where(mask, z, torch.full_like(z, -1.0)).amax(1).clamp(min=self.table_z)
         # too wide to close around: grasp across the wall / rim at the footprint's +minor edge instead (jugs,
         # plates); the wall is what lies within rim_band of the top, in a strip along the closing line, on the
         # outer half of the footprint
         too_wide = width > self.max_opening
-        major = evecs[..., 1]
-        along = ((xy - mean[:, None]) * major[:, None]).sum(-1)
-        wall = mask & (z > (top - self.rim_band)[:, None]) & (along.abs() < self.rim_strip)
+        wall = mask & (z > (rim_top - self.rim_band)[:, None]) & (along.abs() < self.rim_strip)
         wall &= proj > ((lo + hi) / 2)[:, None]
         w_lo = torch.where(wall, proj, torch.full_like(proj, float("inf"))).amin(1)
         w_hi = torch.where(wall, proj, torch.full_like(proj, -float("inf"))).amax(1)
@@ -138,7 +193,8 @@ class AnalyticPlanner(GraspPlanner):
         rim = too_wide & wall.any(1) & thin & (w_hi - w_lo + self.width_margin < self.max_opening)
         centre_xy = torch.where(rim[:, None], mean + minor * ((w_lo + w_hi) / 2)[:, None], centre_xy)
         width = torch.where(rim, (w_hi - w_lo).clamp(min=0.0), width)
-        level = torch.where(rim, top, level)
+        level = torch.where(rim, rim_top, level)
+        top = torch.where(rim, rim_top, top)
         tcp_z = torch.maximum(level - self.grasp_depth, torch.full_like(top, self.table_z + self.min_tcp_z))
         found = mask.any(1)
         fit = ((self.max_opening - width) / self.max_opening).clamp(0.0, 1.0)
