@@ -170,14 +170,17 @@ class AnalyticPlanner(GraspPlanner):
         flat_s, flat_lo, flat_hi = self._flat_section(mask, along, proj, torch.nan_to_num(pixel, nan=0.0))
         centre_xy = mean + major * flat_s[:, None] + minor * ((flat_lo + flat_hi) / 2)[:, None]
         width = (flat_hi - flat_lo).clamp(min=0.0)
-        # the object's top and grip level are those under the pads (a blade beside a taller pivot: the blade's)
+        # the object's top is the one under the pads (a blade beside a taller pivot: the blade's), which the
+        # perturbation's overlap cap follows
         under = mask & ((along - flat_s[:, None]).abs() <= self.flat_window)
         under = torch.where(under.any(1, keepdim=True), under, mask)
         z = torch.nan_to_num(pts[..., 2], nan=-1.0)
         top = torch.where(under, z, torch.full_like(z, -1.0)).amax(1).clamp(min=self.table_z)
         # the level the pads grip: a thin neck or cap sticking up from a bottle's body covers little of the
-        # footprint, so a height quantile of the object pixels finds the body's top (a box: its top, unchanged)
-        level = torch.nanquantile(torch.where(under, z, torch.full_like(z, float("nan"))), self.level_quantile, dim=1)
+        # footprint, so a height quantile of all the object pixels finds the body's top (a box: its top, unchanged;
+        # the pixels under the pads alone over-weight a bottle's neck: 2 of 16 windex stand-in attempts printed
+        # nothing)
+        level = torch.nanquantile(torch.where(mask, z, torch.full_like(z, float("nan"))), self.level_quantile, dim=1)
         level = torch.nan_to_num(level, nan=0.0).clamp(min=self.table_z)
         rim_top = torch.where(mask, z, torch.full_like(z, -1.0)).amax(1).clamp(min=self.table_z)
         # too wide to close around: grasp across the wall / rim at the footprint's +minor edge instead (jugs,
