@@ -35,9 +35,11 @@ def test_derived_urdf_has_digit_pads_and_no_rubber_tip(tmp_path, monkeypatch):
 
 
 def test_the_lowest_tcp_keeps_the_pads_lower_edge_2mm_above_the_table():
-    from maniskill_tactile.grasp.planner import MIN_TCP_Z, PAD_HALF_HEIGHT
+    from maniskill_tactile.grasp.planner import MIN_TCP_Z, PAD_DEPTH, PAD_HALF_HEIGHT, PAD_HALF_WIDTH
 
     assert PAD_HALF_HEIGHT == pytest.approx(digit_urdf.PAD_HEIGHT / 2)
+    # the landing check's pad footprint (grasp/planner.py may not import agents: same floor)
+    assert PAD_HALF_WIDTH == pytest.approx(digit_urdf.PAD_WIDTH / 2) and PAD_DEPTH == pytest.approx(digit_urdf.TIP_DEPTH)
     assert MIN_TCP_Z - digit_urdf.PAD_HEIGHT / 2 == pytest.approx(0.002)
 
 

@@ -221,3 +221,63 @@ def test_analytic_planner_keeps_a_width_step_out_from_under_the_pads():
     # and a plain box is still grasped at its centroid
     box = AnalyticPlanner(stride=1).plan(*_box_depth((0.01, -0.02), 0.5, length=0.12, width=0.03, height=0.02))
     assert torch.allclose(box.center[0, :2], torch.tensor([0.01, -0.02]), atol=0.003)
+
+
+def _points(depth, k, c2w):
+    return deproject(depth, k, c2w).flatten(1, 2)
+
+
+def test_open_pads_clear_sees_a_pad_landing_on_the_object():
+    from maniskill_tactile.grasp.planner import MIN_TCP_Z, PAD_DEPTH, PAD_HALF_WIDTH, open_pads_clear
+
+    # a 10 mm high bar, 30 mm wide across the closing line (x), lying along y
+    pts = _points(*_box_depth((0.0, 0.0), math.pi / 2, length=0.20, width=0.030, height=0.010))
+    open_w = torch.tensor([0.060])
+
+    def grasp(x, z=MIN_TCP_Z, yaw=0.0):
+        return Grasp(torch.tensor([[x, 0.0, z]]), torch.tensor([yaw]), torch.tensor([0.010]),
+                     torch.tensor([0.040]), torch.ones(1))
+
+    # centred: the open pads (gel faces at +-30 mm) come down on the table beside the bar
+    assert open_pads_clear(grasp(0.0), pts, open_w).item()
+    # shifted 20 mm across: the right pad's footprint (10..25.2 mm from the bar's centre) covers the bar's edge at 15 mm
+    assert not open_pads_clear(grasp(-0.020), pts, open_w).item()
+    # shifted beyond the pad's depth: the bar lies between the gel face and the TCP again, or past the pad
+    assert open_pads_clear(grasp(-0.015 - 0.030 - PAD_DEPTH - 0.002), pts, open_w).item()
+    # high enough that the pad's lower edge stays above the bar's top
+    assert open_pads_clear(grasp(-0.020, z=0.010 + 0.0134 + 0.0011), pts, open_w).item()
+    # turned a quarter: the bar now runs along the closing line, under both pads within their half-width
+    assert not open_pads_clear(grasp(0.0, yaw=math.pi / 2), pts, open_w).item()
+    # a bar narrower than the pad's half-width offset along the pad: beyond the pad's side, nothing is hit
+    thin = _points(*_box_depth((0.0, PAD_HALF_WIDTH + 0.004), 0.0, length=0.20, width=0.004, height=0.010))
+    assert open_pads_clear(grasp(0.0), thin, open_w).item()
+
+
+def test_apply_clear_redraws_only_the_landings():
+    from maniskill_tactile.grasp.planner import open_pads_clear
+
+    # a 10 mm high wall 35-70 mm to the +x side; the planned grasp's +x pad spans 15-30.2 mm, clear of it, and the
+    # perturbation's shift or turn puts it on the wall in some draws
+    pts = _points(*_box_depth((0.0525, 0.0), 0.0, length=0.035, width=0.20, height=0.010))
+    n = 64
+    g = Grasp(torch.tensor([[0.0, 0.0, 0.0154]]).repeat(n, 1), torch.zeros(n), torch.full((n,), 0.010),
+              torch.full((n,), 0.020), torch.ones(n))
+    open_w = torch.full((n,), 0.030)
+    p = GraspPerturbation(position_std=0.01, yaw_std=0.25, seed=3)
+    seeds = list(range(100, 100 + n))
+    once = p.apply(g, seeds)
+    before = open_pads_clear(once, pts, open_w)
+    assert 0 < int((~before).sum()) < n  # some first draws land on the wall
+    out, draws = p.apply_clear(g, seeds, pts, open_w)
+    after = open_pads_clear(out, pts, open_w)
+    # clear first draws are kept bit for bit; the landings got a later draw that is clear
+    assert torch.equal(out.center[before], once.center[before]) and (draws[before] == 0).all()
+    assert after.all() and (draws[~before] > 0).all()
+    # the redraw is seeded: the same attempt gets the same grasp again, alone or in another batch
+    i = int(torch.nonzero(~before)[0])
+    one = Grasp(g.center[i:i + 1], g.yaw[i:i + 1], g.height[i:i + 1], g.width[i:i + 1], g.quality[i:i + 1])
+    alone, d1 = p.apply_clear(one, [seeds[i]], pts, open_w[:1])
+    assert torch.equal(alone.center[0], out.center[i]) and int(d1[0]) == int(draws[i])
+    # redraws=0: the first draw, landing or not
+    none, d0 = GraspPerturbation(position_std=0.01, yaw_std=0.25, seed=3, redraws=0).apply_clear(g, seeds, pts, open_w)
+    assert torch.equal(none.center, once.center) and (d0 == 0).all()

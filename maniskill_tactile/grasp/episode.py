@@ -263,9 +263,17 @@ def reset_episode(env, seeds: list[int]) -> Commander:
 
 
 def plan_grasp(
-    env, planner: GraspPlanner, perturbation: GraspPerturbation | None = None, seeds: list[int] | None = None
+    env,
+    planner: GraspPlanner,
+    perturbation: GraspPerturbation | None = None,
+    seeds: list[int] | None = None,
+    config: EpisodeConfig | None = None,
+    commander: Commander | None = None,
 ) -> Grasp:
-    """The planner's grasp from the overhead depth image now, perturbed by `perturbation` drawn for `seeds`."""
+    """The planner's grasp from the overhead depth image now, perturbed by `perturbation` drawn for `seeds`.
+
+    With `config` (the episode's, for the hand's pre-shaped opening) the perturbation is drawn again where the open
+    pads would come down on the object in that depth image (`GraspPerturbation.apply_clear`); without it, once."""
     base = env.unwrapped
     depth = base.capture_overhead_depth()[keys.DEPTH]
     cam = base.overhead_camera_params()
@@ -273,7 +281,12 @@ def plan_grasp(
     if perturbation is not None:
         if seeds is None:
             raise ValueError("plan_grasp: a perturbation needs the attempts' seeds")
-        grasp = perturbation.apply(grasp, seeds)
+        if config is not None and perturbation.redraws > 0:
+            seen = torch.where((depth > 0) & torch.isfinite(depth), depth, torch.full_like(depth, float("nan")))
+            points = deproject(seen, cam["intrinsic"], cam["cam2world"]).flatten(1, 2)
+            grasp, _ = perturbation.apply_clear(grasp, seeds, points, _open_width(grasp, config, commander or Commander(base)))
+        else:
+            grasp = perturbation.apply(grasp, seeds)
     return grasp
 
 
@@ -598,7 +611,7 @@ def run_grasp_episode(
     timings["reset"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    grasp = plan_grasp(env, planner, perturbation, seeds)
+    grasp = plan_grasp(env, planner, perturbation, seeds, cfg, cmd)
     timings["plan"] = time.perf_counter() - t
 
     ex = execute_grasp(env, grasp, cfg, cmd, timings, seeds)

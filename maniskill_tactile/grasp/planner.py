@@ -20,6 +20,11 @@ import torch
 PAD_HALF_HEIGHT = 0.040 / 3
 """Half the height of ``panda_digit``'s gel pad (26.7 mm, all of it imaged), which is centred on the TCP, m
 (tests/test_panda_digit.py checks it against the pad)."""
+PAD_HALF_WIDTH = 0.010
+"""Half the width of the gel pad across the fingers (20 mm), m (tied to ``digit_urdf.PAD_WIDTH`` by a test)."""
+PAD_DEPTH = 0.0152
+"""How far the pad reaches out behind its gel face (gel + housing, the stock rubber tip's depth), m (tied to
+``digit_urdf.TIP_DEPTH`` by a test)."""
 MIN_TCP_Z = 0.002 + PAD_HALF_HEIGHT
 """Lowest TCP height, m: the pad's lower edge stays 2 mm above the table (with the TCP 3 mm higher a spoon or scissors
 lying flat touched only the gel's bottom 3 mm and mostly slipped under the pads)."""
@@ -232,9 +237,22 @@ class GraspPerturbation:
     closed over the object and the attempt was only a rejected `missed`. It binds for objects lower than ~2.5 cm
     (planned TCP z = top - 2 cm elsewhere, so the noise would need +5 sigma)."""
 
-    def apply(self, grasp: Grasp, attempt_seeds: list[int]) -> Grasp:
+    redraws: int = 8
+    """How often `apply_clear` draws an attempt's noise again when the open pads would come down on the object as
+    the overhead depth image shows it (0 = never, the draw is always used). On the scissors scan 12 of the 15
+    rejected of 48 attempts were pads that landed on the object (a loop or a blade beside the one planned) and
+    stopped on top of it, at most of them on the perturbation's shift of 1-3 cm: the close then squeezed the object's
+    top edge with the pads' fingertip end (`no_tactile_signal`), or nothing (`missed`, `one_finger`). A robot checks
+    its pre-grasp against the point cloud it planned from; so does the collection."""
+
+    def apply(self, grasp: Grasp, attempt_seeds: list[int], draws: list[int] | None = None) -> Grasp:
+        """The perturbed grasps; attempt i uses its `draws[i]`-th draw (default 0: the one a re-run repeats)."""
+        draws = [0] * len(attempt_seeds) if draws is None else draws
         noise = np.stack(
-            [np.random.default_rng([self.seed, int(s)]).standard_normal(4) for s in attempt_seeds]
+            [
+                np.random.default_rng([self.seed, int(s)] + ([int(r)] if r else [])).standard_normal(4)
+                for s, r in zip(attempt_seeds, draws, strict=True)
+            ]
         )
         noise = torch.as_tensor(noise, dtype=grasp.center.dtype, device=grasp.center.device)
         center = grasp.center.clone()
@@ -245,3 +263,53 @@ class GraspPerturbation:
         return Grasp(
             center, wrap_yaw(grasp.yaw + self.yaw_std * noise[:, 2]), grasp.height, grasp.width, grasp.quality
         )
+
+    def apply_clear(
+        self, grasp: Grasp, attempt_seeds: list[int], points: torch.Tensor, open_width: torch.Tensor
+    ) -> tuple[Grasp, torch.Tensor]:
+        """`apply`, with each attempt whose open pads land on the object (`open_pads_clear` on `points` [B,N,3], the
+        world points of the depth image the grasp was planned from, NaN = nothing seen) drawn again, up to
+        `redraws` times. An attempt whose pads are clear at draw 0 keeps it (the same grasp as `apply`); one never
+        clear keeps draw 0. Returns (grasps, [B] long: the draw each attempt uses)."""
+        b = len(attempt_seeds)
+        draws = torch.zeros(b, dtype=torch.long)
+        out = self.apply(grasp, attempt_seeds)
+        clear = open_pads_clear(out, points, open_width).cpu()
+        for r in range(1, self.redraws + 1):
+            todo = ~clear & (draws == r - 1)
+            if not todo.any():
+                break
+            trial_draws = torch.where(todo, torch.full_like(draws, r), draws)
+            trial = self.apply(grasp, attempt_seeds, trial_draws.tolist())
+            ok = todo & open_pads_clear(trial, points, open_width).cpu()
+            draws = torch.where(todo, torch.full_like(draws, r), draws)
+            take = ok.to(out.center.device)
+            out = Grasp(
+                torch.where(take[:, None], trial.center, out.center), torch.where(take, trial.yaw, out.yaw),
+                out.height, out.width, out.quality,
+            )
+            clear = clear | ok
+        # an attempt never clear keeps draw 0 (out still holds it: only clear trials were taken)
+        used = torch.where(clear, draws, torch.zeros_like(draws))
+        return out, used
+
+
+def open_pads_clear(
+    grasp: Grasp, points: torch.Tensor, open_width: torch.Tensor, clearance: float = 0.001
+) -> torch.Tensor:
+    """[B] bool: the open hand can descend onto `grasp` without its pads coming down on what the depth image shows.
+
+    Each pad's footprint, seen from above, is the rectangle from its gel face at ``open_width / 2`` from the TCP
+    out to ``PAD_DEPTH`` behind it, ``PAD_HALF_WIDTH`` to each side of the closing line; the descent ends with the
+    pad's lower edge at the TCP's z minus ``PAD_HALF_HEIGHT``. A point of `points` [B,N,3] (world, NaN = nothing
+    seen) inside a footprint and more than `clearance` above that edge is what the pad would land on.
+    `open_width` [B] m: the hand's opening during the descent (the planned width plus the pre-shape margin)."""
+    c, s = torch.cos(grasp.yaw), torch.sin(grasp.yaw)
+    rel = points[..., :2] - grasp.center[:, None, :2]
+    across = (rel[..., 0] * c[:, None] + rel[..., 1] * s[:, None]).abs()  # along the closing line
+    along = (-rel[..., 0] * s[:, None] + rel[..., 1] * c[:, None]).abs()
+    half = open_width.to(points.dtype)[:, None] / 2
+    edge = (grasp.center[:, 2] - PAD_HALF_HEIGHT)[:, None]
+    hit = (across >= half) & (across <= half + PAD_DEPTH) & (along <= PAD_HALF_WIDTH)
+    hit &= torch.nan_to_num(points[..., 2], nan=-1.0) > edge + clearance
+    return ~hit.any(1)
