@@ -30,14 +30,14 @@ def isolated(tmp_path, monkeypatch):
     monkeypatch.delenv("MST_YCB_ROOT", raising=False)
 
 
-def attempt(env, seed: int):
-    """One scripted grasp; (force on each pad's imaged gel face [2], deformed pixels [2], reject reason) at the
-    capture."""
+def attempt(env, seed: int, inset: float = 0.0):
+    """One scripted grasp; (force on each pad's imaged gel face [2] (`imaged_forces(inset=...)`), deformed pixels [2],
+    reject reason) at the capture."""
     planner, pert = AnalyticPlanner(), GraspPerturbation()
     cmd = ep.reset_episode(env, [seed])
     grasp = ep.plan_grasp(env, planner, pert, [seed])
     ex = ep.execute_grasp(env, grasp, CFG, cmd, {}, [seed])
-    forces = env.unwrapped.tactile.imaged_forces(env.unwrapped.obj)[0]
+    forces = env.unwrapped.tactile.imaged_forces(env.unwrapped.obj, inset=inset)[0]
     return forces, ep._deformed_pixels(CFG, ex.data)[0], ep.reject_reasons(ex, CFG)[0]
 
 
@@ -109,14 +109,18 @@ def test_the_image_covers_the_whole_gel_so_a_contact_on_its_fingertip_end_prints
 @pytest.mark.shared_data
 @pytest.mark.slow
 def test_a_pad_pressed_at_2n_on_a_shared_scan_prints(shared_ycb, isolated):
-    # the flat screwdriver lying on the table: its shaft is the thin feature that met only the fingertip strip
+    # the flat screwdriver lying on the table: its shaft is the thin feature that met only the fingertip strip.
+    # A contact counts when it reaches 1 mm inside the gel's edges: at the edge itself the rigid contact and the gel
+    # disagree (seed 2007 under the flat-section planner: the handle's flare on the right pad's corner, 4 N at the
+    # corner point, 2.8 mm into the gel over 20 px, 15 px printed; docs/objects.md). Seeds run in this order in one
+    # env (an attempt's physics depends on the one before it).
     oid = "044_flat_screwdriver"
     env = make_env(oid, get_spec(oid).default_scale, obs_mode="none", control_mode="pd_joint_pos",
                    mesh_source="ycb_folder", ycb_root=str(shared_ycb), tactile=dict(backend="raycast"))
     pressed = 0
     try:
-        for seed in (2001, 2007):
-            forces, pixels, reason = attempt(env, seed)
+        for seed in range(2000, 2008):
+            forces, pixels, reason = attempt(env, seed, inset=0.001)
             if (forces >= CFG.force_threshold).all():
                 pressed += 1
                 assert (pixels >= CFG.min_deformed_pixels).all(), (seed, forces.tolist(), pixels.tolist(), reason)

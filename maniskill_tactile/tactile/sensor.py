@@ -6,9 +6,9 @@ Two interchangeable depth sources give the distance from each undeformed gel sur
   pad per sub-scene, mounted ``cfg.camera_offset`` behind the gel surface looking out along the pad normal, reading
   the raw float ``Position`` and ``Segmentation`` textures of shader pack ``default`` (ManiSkill's depth is int16
   millimetres, far too coarse for 0.1 mm prints). Pixels of the robot's own links are dropped.
-- ``raycast`` (fast on a CPU): the contacted object's mesh (``set_object_meshes``) is put into each pad's frame by
-  the object's and the pad's poses, cut down to the triangles in the sensing slab, and ray cast with trimesh+embree
-  from the same pixel centres along the same normal.
+- ``raycast`` (fast on a CPU): rays from the same pixel centres along the same normal are moved into the contacted
+  object's frame by the object's and the pad's poses and cast with embree at its mesh (``set_object_meshes``; one
+  scene per mesh, built once), only where a vertex lies near the sensing slab and only as far as the slab.
 
 Nothing is rendered until ``capture`` is called, so sensing costs nothing during control steps.
 """
@@ -79,7 +79,6 @@ class TactileSensor:
         self._grid_x, self._grid_y = x, y
         yy, xx = np.meshgrid(y, x, indexing="ij")
         self._origins = np.stack((xx, yy, np.full_like(xx, -self.cfg.camera_offset)), axis=-1).astype(np.float32)
-        self._directions = np.tile(np.array([0.0, 0.0, 1.0], dtype=np.float32), (xx.size, 1))
         self._cameras = {}
         self._camera_group = {}
         if self.cfg.backend == "camera":
@@ -121,9 +120,14 @@ class TactileSensor:
         if len(meshes) != self.scene.num_envs:
             raise ValueError(f"set_object_meshes needs one mesh per sub-scene ({self.scene.num_envs}), got {len(meshes)}")
         self._meshes = [m if isinstance(m, trimesh.Trimesh) else trimesh.Trimesh(**m) for m in meshes]
-        # longest edge per mesh: a triangle reaching the sensing slab has all its vertices within it of the slab
+        # one embree scene per distinct mesh, in the actor's frame, built on first use: the rays are moved into the
+        # object's frame instead of the mesh into the pad's (building a scene per capture cost more than casting)
+        self._ray_scenes: dict[int, object] = {}
+        # longest edge per mesh: a triangle that reaches the sensing slab has every vertex within it of the slab
         self._margins = [float(m.edges_unique_length.max()) if len(m.faces) else 0.0 for m in self._meshes]
-        self._faces = [np.asarray(m.faces, dtype=np.int64) for m in self._meshes]
+        corners = [m.bounds if len(m.faces) else np.zeros((2, 3)) for m in self._meshes]
+        self._corners = [np.array([[c[i][0], c[j][1], c[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+                         for c in corners]
 
     # --------------------------------------------------------------------------------------- distance maps
     def _camera_distance(self, object_actor) -> dict[str, torch.Tensor]:
@@ -165,60 +169,67 @@ class TactileSensor:
         out = {}
         for side, pad in zip(SIDES, self.agent.pad_links, strict=True):
             pad_pose = pad.pose.to_transformation_matrix().cpu().numpy()
+            to_image = pad_to_image(np.eye(3), side).T  # the pad -> image rotation (pad_to_image is linear)
             maps = []
-            for b, mesh in enumerate(self._meshes):
+            for b in range(len(self._meshes)):
                 rel = np.linalg.solve(pad_pose[b], obj_pose[b])  # object -> pad frame
-                verts = pad_to_image(mesh.vertices @ rel[:3, :3].T + rel[:3, 3], side)
-                maps.append(self._raycast_one(verts, self._faces[b], max_distance[side], self._margins[b]))
+                rot, trans = to_image @ rel[:3, :3], to_image @ rel[:3, 3]  # object -> image frame
+                maps.append(self._raycast_one(b, rot, trans, max_distance[side]))
             out[side] = torch.from_numpy(np.stack(maps)).to(self.device)
         return out
 
-    def _raycast_one(self, verts: np.ndarray, faces: np.ndarray, max_distance: float, margin: float) -> np.ndarray:
-        """Distance map ``[H, W]`` float32 of one mesh already in the image frame (z = distance from the gel),
-        ``inf`` beyond ``max_distance``."""
+    def _ray_scene(self, b: int):
+        mesh = self._meshes[b]
+        scene = self._ray_scenes.get(id(mesh))
+        if scene is None:
+            scene = rtcore_scene.EmbreeScene()
+            mesh_construction.TriangleMesh(
+                scene, np.ascontiguousarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.int32)
+            )
+            self._ray_scenes[id(mesh)] = scene
+        return scene
+
+    def _raycast_one(self, b: int, rot: np.ndarray, trans: np.ndarray, max_distance: float) -> np.ndarray:
+        """Distance map ``[H, W]`` float32 of sub-scene `b`'s mesh, which ``p_image = rot @ p_object + trans`` puts
+        into the image frame (z = distance from the gel); ``inf`` beyond ``max_distance``."""
         cfg = self.cfg
         out = np.full((cfg.height, cfg.width), np.inf, dtype=np.float32)
+        if not len(self._meshes[b].faces):
+            return out
+        # the mesh's bounding box in the image frame: nothing to cast when it does not reach the sensing slab
+        box = self._corners[b] @ rot.T + trans
+        if box[:, 2].max() < -cfg.camera_offset or box[:, 2].min() > max_distance:
+            return out
+        # cast only the rays within `margin` (the longest edge) of a vertex near the slab: a triangle hit in it has
+        # all its vertices within `margin` of the hit, so one of them is near the slab and inside the image +- margin
+        margin = self._margins[b]
         half_w, half_h = cfg.width * cfg.pixel_size / 2, cfg.height * cfg.pixel_size / 2
-        # cheap vertex test first, so only the few candidate triangles are gathered (meshes have ~10^4 faces)
-        slab_lo = np.array([-half_w, -half_h, -cfg.camera_offset]) - margin
-        slab_hi = np.array([half_w, half_h, max_distance]) + margin
-        near = ((verts >= slab_lo) & (verts <= slab_hi)).all(axis=1)
+        verts = self._meshes[b].vertices @ rot.T + trans
+        near = (
+            (verts[:, 2] >= -cfg.camera_offset - margin) & (verts[:, 2] <= max_distance + margin)
+            & (np.abs(verts[:, 0]) <= half_w + margin) & (np.abs(verts[:, 1]) <= half_h + margin)
+        )
         if not near.any():
             return out
-        cand = faces[near[faces].any(axis=1)]
-        tri = verts[cand]  # [F', 3, 3]
-        lo, hi = tri.min(axis=1), tri.max(axis=1)
-        # only the triangles that reach into the sensing slab in front of the gel can be hit
-        sel = (
-            (hi[:, 0] >= -half_w) & (lo[:, 0] <= half_w) & (hi[:, 1] >= -half_h) & (lo[:, 1] <= half_h)
-            & (hi[:, 2] >= -cfg.camera_offset) & (lo[:, 2] <= max_distance)
-        )
-        if not sel.any():
-            return out
-        x, y = self._grid_x, self._grid_y
-        box_lo, box_hi = lo[sel].min(axis=0), hi[sel].max(axis=0)
-        # cast only the rays inside the image-plane bounding box of those triangles (x ascends, y descends)
-        c0, c1 = np.searchsorted(x, box_lo[0]), np.searchsorted(x, box_hi[0], side="right")
-        r0, r1 = np.searchsorted(-y, -box_hi[1]), np.searchsorted(-y, -box_lo[1], side="right")
+        lo, hi = verts[near].min(axis=0) - margin, verts[near].max(axis=0) + margin
+        x, y = self._grid_x, self._grid_y  # x ascends, y descends
+        c0, c1 = np.searchsorted(x, lo[0]), np.searchsorted(x, hi[0], side="right")
+        r0, r1 = np.searchsorted(-y, -hi[1]), np.searchsorted(-y, -lo[1], side="right")
         if c1 <= c0 or r1 <= r0:
             return out
-        origins = np.ascontiguousarray(self._origins[r0:r1, c0:c1].reshape(-1, 3))
-        directions = self._directions[: origins.shape[0]]
-        # embree directly: trimesh's intersects_location is ~10x slower for first hits and builds more than needed
-        # embree's mesh construction costs per vertex: hand it only the vertices the selected triangles use
-        used, index = np.unique(cand[sel], return_inverse=True)
-        scene = rtcore_scene.EmbreeScene()
-        mesh_construction.TriangleMesh(
-            scene, np.ascontiguousarray(verts[used], dtype=np.float32), index.reshape(-1, 3).astype(np.int32)
-        )
-        hit = scene.run(origins, directions, output=1)
-        dist = hit["tfar"].astype(np.float64) - cfg.camera_offset
-        ok = (hit["primID"] >= 0) & (dist <= max_distance)
-        out[r0:r1, c0:c1] = np.where(ok, dist, np.inf).reshape(r1 - r0, c1 - c0)
+        origins = self._origins[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
+        # image -> object frame: p_object = rot.T @ (p_image - trans); the rays' direction (image +z) likewise
+        o = np.ascontiguousarray((origins - trans) @ rot, dtype=np.float32)
+        d = np.ascontiguousarray(np.broadcast_to(rot[2].astype(np.float32), o.shape))
+        # rays end at the slab: embree skips what lies beyond (its tfar stays there where nothing nearer is hit)
+        reach = np.full(len(o), cfg.camera_offset + max_distance + 1e-6, dtype=np.float32)
+        tfar = self._ray_scene(b).run(o, d, dists=reach, query="DISTANCE")
+        dist = tfar.astype(np.float64) - cfg.camera_offset
+        out[r0:r1, c0:c1] = np.where(dist <= max_distance, dist, np.inf).reshape(r1 - r0, c1 - c0)
         return out
 
     # ------------------------------------------------------------------------------------------- forces
-    def imaged_forces(self, object_actor) -> torch.Tensor | None:
+    def imaged_forces(self, object_actor, inset: float = 0.0) -> torch.Tensor | None:
         """``[B, 2]`` float32 N: the normal force ``object_actor`` presses into the *imaged* part of each gel face;
         ``None`` under GPU physics, whose contact reports carry no points.
 
@@ -232,11 +243,16 @@ class TactileSensor:
         gives points at the pad's corners, outside the image), so the test is on the patch's bounding box, with a
         pixel of slack, not on each point; a patch reaches the gel face when a point lies at most
         ``cfg.contact_gap`` behind it (points on the pad's sides and end lie deeper).
+
+        ``inset`` (m) shrinks the footprint by that much on every side: a patch that only wraps the gel's edge onto
+        the pad's side or end face does not count. At the edge the rigid contact and the gel disagree: PhysX puts a
+        box-corner contact's whole force at the corner point, while the gel, pressed there over a few pixels,
+        prints little (a flat screwdriver's handle at a pad's corner: 4 N "imaged", 15 px).
         """
         if self.scene.gpu_sim_enabled:
             return None
         cfg = self.cfg
-        half = np.array([cfg.width, cfg.height]) * cfg.pixel_size / 2 + cfg.pixel_size
+        half = np.array([cfg.width, cfg.height]) * cfg.pixel_size / 2 + cfg.pixel_size - inset
         frames = []  # pad -> world rotation and origin, per side
         for side, pad in zip(SIDES, self.agent.pad_links, strict=True):
             m = pad._objs[0].entity_pose.to_transformation_matrix()
