@@ -4,7 +4,8 @@
 #   modality sets + T(L)+F with 3-fold CV (64 px) -> report
 #   -> grasp selection by the best predictor vs. the planner's first choice.
 # Usage: scripts/demo.sh [--smoke] [--out DIR]
-#   default  25 min measured on this 2-core CPU ("[demo] done in 1502 s": 24 objects, 10 sets x 3 folds, 2 selection runs)
+#   default  23 min measured on this 2-core CPU ("[demo] done in 1387 s": 24 objects, 20 valid attempts each, 10 sets x 3
+#            folds, 2 selection runs of 3 episodes per object)
 #   --smoke  a few minutes (3 objects, 2 modality sets x 3 folds, 1 epoch): what CI runs
 # Re-running resumes the collection (nothing is re-simulated) and re-trains.
 set -euo pipefail
@@ -31,9 +32,9 @@ if [ "$SMOKE" = 1 ]; then
 else
   OUT=${OUT:-runs/demo}
   OBJECTS="objects=paper24"
-  PER_OBJECT=24; CHUNK=12; MAX_ATTEMPTS=48; SEL=6
+  PER_OBJECT=20; CHUNK=10; MAX_ATTEMPTS=40; SEL=6  # 24 / 48 before the landing check raised the yield (28 min)
   SETS="vision,depth,touch_left,touch_both,vision_depth,vision_touch_left,vision_touch_both,depth_touch_both,vision_depth_touch_both,touch_left_force"
-  EPOCHS=4; EPISODES=4; K=6; MARGIN=0.1
+  EPOCHS=4; EPISODES=3; K=6; MARGIN=0.1
   UNKNOWN="[003_cracker_box,009_gelatin_box,040_large_marker,077_rubiks_cube]"
 fi
 mkdir -p "$OUT"
