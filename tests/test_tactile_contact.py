@@ -71,13 +71,14 @@ def probe():
     env.close()
 
 
-def press(env, along: float, depth: float = 0.0005):
+def press(env, along: float, depth: float = 0.0005, inset: float = 0.0):
     """Push the (kinematic) box ``depth`` m into the left pad with its face centred ``along`` m up the pad (towards
-    the fingertip), one physics step; (whole-pad force, imaged force, deformation pixels) of the left pad."""
+    the fingertip), one physics step; (whole-pad force, imaged force (`imaged_forces(inset=...)`), deformation
+    pixels) of the left pad."""
     env.place_against_pad(0, -depth, offset=(0.0, along))
     env.scene.step()
     whole = float(env.agent.pad_forces(env.obj)[0, 0])
-    imaged = env.tactile.imaged_forces(env.obj)[0]
+    imaged = env.tactile.imaged_forces(env.obj, inset=inset)[0]
     out = env.tactile.capture(torch.tensor([[float(imaged[0]), 0.0]]), env.obj)
     return whole, float(imaged[0]), int((out[keys.TACTILE_LEFT][keys.DEFORMATION][0] > CFG.deform_threshold).sum())
 
@@ -104,6 +105,19 @@ def test_the_image_covers_the_whole_gel_so_a_contact_on_its_fingertip_end_prints
     rows = strip / cfg.pixel_size  # 6
     assert abs(pixels - rows * cfg.width) <= cfg.width, pixels
     assert pixels >= CFG.min_deformed_pixels
+
+
+def test_an_inset_leaves_out_a_contact_on_the_gels_last_millimetre_only(probe):
+    cfg = probe.tactile.cfg
+    along = cfg.gel_height / 2 - 0.001 + 0.02  # the box presses only the gel's last millimetre, as above
+    whole, imaged, _ = press(probe, along=along)
+    assert imaged == pytest.approx(whole, rel=1e-4) and whole > 0.5
+    # 2 mm inside the edges the footprint ends before that strip: the contact no longer counts
+    _, inset_2mm, _ = press(probe, along=along, inset=0.002)
+    assert inset_2mm == 0.0
+    # a contact centred on the gel counts whatever the inset
+    centred, inset_centred, _ = press(probe, along=0.0, inset=0.002)
+    assert inset_centred == pytest.approx(centred, rel=1e-4) and centred > 0.5
 
 
 @pytest.mark.shared_data
