@@ -272,25 +272,22 @@ class GraspPerturbation:
         `redraws` times. An attempt whose pads are clear at draw 0 keeps it (the same grasp as `apply`); one never
         clear keeps draw 0. Returns (grasps, [B] long: the draw each attempt uses)."""
         b = len(attempt_seeds)
-        draws = torch.zeros(b, dtype=torch.long)
         out = self.apply(grasp, attempt_seeds)
         clear = open_pads_clear(out, points, open_width).cpu()
+        used = torch.zeros(b, dtype=torch.long)
         for r in range(1, self.redraws + 1):
-            todo = ~clear & (draws == r - 1)
-            if not todo.any():
+            if clear.all():
                 break
-            trial_draws = torch.where(todo, torch.full_like(draws, r), draws)
-            trial = self.apply(grasp, attempt_seeds, trial_draws.tolist())
-            ok = todo & open_pads_clear(trial, points, open_width).cpu()
-            draws = torch.where(todo, torch.full_like(draws, r), draws)
+            trial = self.apply(grasp, attempt_seeds, [r] * b)
+            ok = ~clear & open_pads_clear(trial, points, open_width).cpu()  # only landings take their r-th draw
             take = ok.to(out.center.device)
             out = Grasp(
                 torch.where(take[:, None], trial.center, out.center), torch.where(take, trial.yaw, out.yaw),
                 out.height, out.width, out.quality,
             )
-            clear = clear | ok
+            used[ok] = r
+            clear |= ok
         # an attempt never clear keeps draw 0 (out still holds it: only clear trials were taken)
-        used = torch.where(clear, draws, torch.zeros_like(draws))
         return out, used
 
 

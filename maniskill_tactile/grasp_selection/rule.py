@@ -14,6 +14,12 @@ import numpy as np
 from maniskill_tactile import keys
 
 
+def _selectable_score(prob: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """[B,K] probabilities, -inf where a candidate is not selectable (`valid` False); where no candidate of a
+    sub-scene is selectable, its raw probabilities."""
+    return np.where(valid | ~valid.any(1, keepdims=True), prob, -np.inf)
+
+
 def choose(prob: np.ndarray, valid: np.ndarray, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """[B,K] probabilities and selectability -> ([B,K] score, [B] chosen index).
 
@@ -23,7 +29,7 @@ def choose(prob: np.ndarray, valid: np.ndarray, margin: float = 0.0) -> tuple[np
     candidate beats its probability by more than `margin` (0 = plain argmax). Ties go to the lower index, i.e.
     towards the planner's first choice.
     """
-    score = np.where(valid | ~valid.any(1, keepdims=True), prob, -np.inf)
+    score = _selectable_score(prob, valid)
     best = score.argmax(1)
     keep_first = valid[:, 0] & (score.max(1) - score[:, 0] <= margin)
     return score, np.where(keep_first, 0, best)
@@ -33,7 +39,7 @@ def choose_gentle(prob: np.ndarray, valid: np.ndarray, force: np.ndarray, tau: f
     """[B] chosen index of the gentlest grasp predicted to hold: among the selectable candidates with P(success) >=
     `tau`, the lowest hold force (ties: the higher P, then the lower index); where none reaches `tau`, the most
     likely selectable one (as `choose` with margin 0)."""
-    score = np.where(valid | ~valid.any(1, keepdims=True), prob, -np.inf)
+    score = _selectable_score(prob, valid)
     sure = score >= tau
     # lexicographic: force ascending, then probability descending (index ascending breaks the rest: argmin's rule)
     key = np.where(sure, force - 1e-9 * prob, np.inf)
@@ -45,7 +51,7 @@ def choose_first_sure(prob: np.ndarray, valid: np.ndarray, tau: float) -> tuple[
     -- a robot that stops probing there and lifts what it holds (with force levels, the gentlest level of the
     first grasp it trusts); where none reaches `tau`, the most likely selectable one (as `choose` with margin 0)
     and sure is False."""
-    score = np.where(valid | ~valid.any(1, keepdims=True), prob, -np.inf)
+    score = _selectable_score(prob, valid)
     sure = score >= tau
     return np.where(sure.any(1), sure.argmax(1), score.argmax(1)), sure.any(1)
 

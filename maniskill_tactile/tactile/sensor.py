@@ -125,9 +125,7 @@ class TactileSensor:
         self._ray_scenes: dict[int, object] = {}
         # longest edge per mesh: a triangle that reaches the sensing slab has every vertex within it of the slab
         self._margins = [float(m.edges_unique_length.max()) if len(m.faces) else 0.0 for m in self._meshes]
-        corners = [m.bounds if len(m.faces) else np.zeros((2, 3)) for m in self._meshes]
-        self._corners = [np.array([[c[i][0], c[j][1], c[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
-                         for c in corners]
+        self._corners = [trimesh.bounds.corners(m.bounds if len(m.faces) else np.zeros((2, 3))) for m in self._meshes]
 
     # --------------------------------------------------------------------------------------- distance maps
     def _camera_distance(self, object_actor) -> dict[str, torch.Tensor]:
