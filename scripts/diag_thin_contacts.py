@@ -130,19 +130,30 @@ def near_report(base) -> list[dict]:
     return out
 
 
-def main(argv=None):
+def check_attempts_parser(only_help: str) -> argparse.ArgumentParser:
+    """ROOT OBJECT_ID [--attempts N] [--only I,J] [--override KEY=VALUE]: the check tool's attempts of one object."""
     p = argparse.ArgumentParser()
-    p.add_argument("root")
+    p.add_argument("root", help='a YCB root, or "proxy" for the stand-ins')
     p.add_argument("object_id")
     p.add_argument("--attempts", type=int, default=48)
-    p.add_argument("--only", default="", help="comma list of attempt indices to print in full")
-    p.add_argument("--json", default=None)
-    p.add_argument("--override", action="append", default=[])
-    a = p.parse_args(argv)
+    p.add_argument("--only", default="", help=only_help)
+    p.add_argument("--override", action="append", default=[], help="collect config KEY=VALUE, as the check tool")
+    return p
+
+
+def check_backend(a: argparse.Namespace):
+    """(backend, attempt chunk size, base seed, scale) of the check tool's attempts for parsed `a`."""
     attempt_cfg, chunk, seed = collection_attempt_config(a.override)
     source = "proxy" if a.root == "proxy" else "ycb_folder"
     backend = make_backend(dict(attempt_cfg, mesh_source=source, ycb_root=None if source == "proxy" else a.root))
-    scale = get_spec(a.object_id).default_scale
+    return backend, chunk, seed, get_spec(a.object_id).default_scale
+
+
+def main(argv=None):
+    p = check_attempts_parser("comma list of attempt indices to print in full")
+    p.add_argument("--json", default=None)
+    a = p.parse_args(argv)
+    backend, chunk, seed, scale = check_backend(a)
     assert a.attempts <= chunk
     env = backend.env(a.object_id, scale, fresh=True)
     base = env.unwrapped

@@ -138,6 +138,20 @@ def test_bad_arguments_are_named():
         gym.make("TactileGraspStability-v1", object_ids=[LIGHT_BOX], object_scales=[-1.0])
     with pytest.raises(ValueError, match="box:"):
         gym.make("TactileGraspStability-v1", object_ids=["box:10x10@0.1"], object_scales=[1.0])
+    with pytest.raises(ValueError, match="grip_contact_offset"):
+        gym.make("TactileGraspStability-v1", object_ids=[LIGHT_BOX], object_scales=[1.0], grip_contact_offset=0.0)
+
+
+def test_robot_and_object_shapes_get_the_grip_contact_offset(env):
+    # robot-object pairs make contacts within 2 x grip_contact_offset; the table keeps ManiSkill's scene default
+    base = env.unwrapped
+    robot = [sh for link in base.agent.robot.get_links() for b in link._bodies for sh in b.get_collision_shapes()]
+    obj = [sh for b in base.obj._bodies for sh in b.get_collision_shapes()]
+    table = [sh for name in ("table-workspace", "ground") for b in base.scene.actors[name]._bodies
+             for sh in b.get_collision_shapes()]
+    assert robot and obj and table
+    assert {round(sh.get_contact_offset(), 6) for sh in robot + obj} == {base.grip_contact_offset} == {0.001}
+    assert {round(sh.get_contact_offset(), 6) for sh in table} == {base.sim_config.scene_config.contact_offset}
 
 
 def test_planners_read_the_overhead_camera(env):

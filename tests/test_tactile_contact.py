@@ -141,3 +141,41 @@ def test_a_pad_pressed_at_2n_on_a_shared_scan_prints(shared_ycb, isolated):
     finally:
         env.close()
     assert pressed >= 1, "no attempt pressed both pads at 2 N: the check above never ran"
+
+
+@pytest.mark.shared_data
+@pytest.mark.slow
+def test_closing_on_a_scan_never_throws_the_fingers_apart(shared_ycb, isolated):
+    # the shared scissors scan, three attempts of the check tool's default run (seed 0: attempts 9, 20 and 27, as the
+    # collection backend draws them) that lost their print under ManiSkill's 20 mm contact offsets: in one physics
+    # step PhysX made a pad-hull contact 50 mm from the pad with a 40 mm penetration, the fingers opened by 14-44 mm
+    # and the object came down on the fingertips (docs/objects.md). A constant-speed close only narrows the opening,
+    # so it may never widen by more than the fingers' settling (measured: <= 0.2 mm with the env's default
+    # grip_contact_offset, 13.9-43.7 mm with `grip_contact_offset=0.02`). The first close_timeout's worth of control
+    # steps also covers the start of the hold.
+    from maniskill_tactile.collect.backends import make_backend
+    from maniskill_tactile.objects.check import collection_attempt_config
+
+    oid = "037_scissors"
+    attempt_cfg, _, _ = collection_attempt_config([])
+    backend = make_backend(dict(attempt_cfg, mesh_source="ycb_folder", ycb_root=str(shared_ycb)))
+    env = backend.env(oid, get_spec(oid).default_scale, fresh=True)
+    base = env.unwrapped
+    widths: list[float] = []
+    pad_forces = base.pad_forces
+
+    def recording_pad_forces():  # the close reads the pad forces once per control step
+        widths.append(float(base.gripper_width()[0]))
+        return pad_forces()
+
+    base.pad_forces = recording_pad_forces
+    try:
+        for seed in (1379894828, 917361628, 1271891075):
+            widths.clear()
+            r = backend.episode_fn(env, [seed], backend.planner, backend.perturbation)
+            n_close = int(np.ceil(CFG.close_timeout * base.control_freq))
+            opened = float(np.diff(widths[:n_close]).max())
+            assert opened < 0.002, (seed, round(opened * 1000, 1), r.reject_reason[0])
+            assert r.reject_reason[0] == "", (seed, r.reject_reason[0])
+    finally:
+        env.close()

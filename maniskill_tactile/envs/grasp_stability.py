@@ -84,6 +84,7 @@ class TactileGraspStabilityEnv(BaseEnv):
         min_lift: float = 0.02,
         sim_freq: int = 100,
         control_freq: int = 20,
+        grip_contact_offset: float = 0.001,
         num_envs: int = 1,
         reconfiguration_freq: int | None = None,
         **kwargs,
@@ -116,6 +117,11 @@ class TactileGraspStabilityEnv(BaseEnv):
         self.success_ratio = float(success_ratio)
         self.min_lift = float(min_lift)
         self._freqs = (int(sim_freq), int(control_freq))
+        if not grip_contact_offset > 0:
+            raise ValueError(
+                f"TactileGraspStability-v1: grip_contact_offset must be > 0 m, got {grip_contact_offset!r}"
+            )
+        self.grip_contact_offset = float(grip_contact_offset)
         if "render_backend" not in kwargs and not torch.cuda.is_available():
             # ManiSkill defaults to "gpu" and warns on every env build before falling back to the CPU (lavapipe)
             kwargs["render_backend"] = "cpu"
@@ -188,6 +194,16 @@ class TactileGraspStabilityEnv(BaseEnv):
         # unless told otherwise: cameras where a GPU renders, ray casting on a CPU (4 fewer renders per capture)
         tactile.setdefault("backend", "camera" if self.backend.render_device.is_cuda() else "raycast")
         self.tactile = scene_parts.make_tactile_sensor(self.scene, self.agent, tactile, built.contact_meshes)
+        # PhysX makes contacts between two shapes closer than the sum of their contact offsets (ManiSkill: 20 mm
+        # each). At 40 mm a pad closing past a scan's thin convex hulls kept, in one physics step, a contact 50 mm
+        # away with a 40 mm penetration: a 300-2600 N kick that threw the fingers apart and the object onto the
+        # fingertips (docs/objects.md). Robot and object shapes get `grip_contact_offset` (robot-object pairs: 2 mm,
+        # 10x the closing fingers' travel per physics step); the table keeps 20 mm, so the object's contact with it,
+        # and the exact replay of a restored state, are as before.
+        robot_shapes = [sh for link in self.agent.robot.get_links() for body in link._bodies
+                        for sh in body.get_collision_shapes()]
+        for sh in robot_shapes + [sh for body in self.obj._bodies for sh in body.get_collision_shapes()]:
+            sh.set_contact_offset(self.grip_contact_offset)
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
