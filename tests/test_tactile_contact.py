@@ -4,6 +4,9 @@ looks, not on the pad's edges or end face; the image spans the whole gel face)."
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -20,6 +23,7 @@ from maniskill_tactile.tactile.probe import TactileProbeEnv
 pytestmark = pytest.mark.sim
 
 CFG = ep.EpisodeConfig()
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 INSET = 0.004  # m: farther than the deepest reach of the gel (max_indentation 2 mm + contact_gap 1 mm)
 
 
@@ -156,25 +160,20 @@ def test_closing_on_a_scan_never_throws_the_fingers_apart(shared_ycb, isolated):
     from maniskill_tactile.collect.backends import make_backend
     from maniskill_tactile.objects.check import collection_attempt_config
 
+    spec = importlib.util.spec_from_file_location("diag_close", SCRIPTS / "diag_close.py")
+    diag_close = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(diag_close)  # its record_widths / largest_widening are what the script prints
     oid = "037_scissors"
     attempt_cfg, _, _ = collection_attempt_config([])
     backend = make_backend(dict(attempt_cfg, mesh_source="ycb_folder", ycb_root=str(shared_ycb)))
     env = backend.env(oid, get_spec(oid).default_scale, fresh=True)
-    base = env.unwrapped
-    widths: list[float] = []
-    pad_forces = base.pad_forces
-
-    def recording_pad_forces():  # the close reads the pad forces once per control step
-        widths.append(float(base.gripper_width()[0]))
-        return pad_forces()
-
-    base.pad_forces = recording_pad_forces
+    widths = diag_close.record_widths(env)
     try:
         for seed in (1379894828, 917361628, 1271891075):
             widths.clear()
             r = backend.episode_fn(env, [seed], backend.planner, backend.perturbation)
-            n_close = int(np.ceil(CFG.close_timeout * base.control_freq))
-            opened = float(np.diff(widths[:n_close]).max())
+            assert len(widths) > 1, (seed, "the close read no pad forces")
+            opened = diag_close.largest_widening(widths, env.unwrapped.control_freq, CFG)
             assert opened < 0.002, (seed, round(opened * 1000, 1), r.reject_reason[0])
             assert r.reject_reason[0] == "", (seed, r.reject_reason[0])
     finally:
