@@ -372,5 +372,5 @@ def test_the_collection_config_travels_with_the_dataset(tiny_dataset, tmp_path):
     assert config["attempt"]["backend"] == "fake" and config["out"] == str(tiny_dataset)
     # grasp selection grips like the dataset's attempts: the default collection draws a hold force per attempt
     assert dataset_episode(tiny_dataset) == {"hold_force_dist": {"kind": "log_uniform", "low": 0.15, "high": 4.0,
-                                                                      "per_weight": True}}
+                                                                      "per_weight": True, "cover": None}}
     assert collection_config(tmp_path) is None and dataset_episode(tmp_path) == {}

@@ -520,6 +520,34 @@ def test_first_sure_choice_stops_at_the_first_trusted_probe():
     assert chosen.tolist() == [1, 1, 1] and sure.tolist() == [True, False, True]
 
 
+def test_first_valid_gentle_stops_at_the_first_valid_grasp_and_only_lowers_its_force():
+    from maniskill_tactile.grasp_selection.rule import choose_first_valid_gentle
+
+    # 2 grasps x 3 levels (grasp-major). row 0: grasp 0 valid, level 1 is the first trusted -> 1 (not grasp 1's
+    # likelier 0.99); row 1: grasp 0 valid but never trusted -> its strongest level (2), held, not grasp 1's
+    # trusted 3; row 2: grasp 0 rejected -> grasp 1, trusted at its first level (3); row 3: nothing valid ->
+    # first_sure's fallback (the most likely by raw P, index 5), not held
+    prob = np.array([[0.5, 0.92, 0.95, 0.99, 0.99, 0.99],
+                     [0.5, 0.6, 0.7, 0.95, 0.99, 0.99],
+                     [0.99, 0.99, 0.99, 0.91, 0.95, 0.99],
+                     [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]])  # fmt: skip
+    valid = np.array([[True] * 6, [True] * 6, [False] * 3 + [True] * 3, [False] * 6])
+    chosen, held = choose_first_valid_gentle(prob, valid, 0.9, 3)
+    assert chosen.tolist() == [1, 2, 3, 5] and held.tolist() == [True, True, True, False]
+    with pytest.raises(ValueError, match="not grasps x 4 levels"):
+        choose_first_valid_gentle(prob, valid, 0.9, 4)
+
+
+def test_first_valid_gentle_needs_force_levels_and_the_deployable_protocol():
+    from maniskill_tactile.grasp_selection.config import SelectionConfig
+
+    with pytest.raises(ValueError, match="needs hold_forces"):
+        SelectionConfig(objective="first_valid_gentle", protocol="deployable")
+    with pytest.raises(ValueError, match="protocol='deployable'"):
+        SelectionConfig(objective="first_valid_gentle", hold_forces=[1.0, 8.0])
+    SelectionConfig(objective="first_valid_gentle", hold_forces=[1.0, 8.0], protocol="deployable")
+
+
 def test_gentle_summary_compares_with_the_strongest_fixed_force():
     from maniskill_tactile.grasp_selection.results import gentle_summary, replayable
 

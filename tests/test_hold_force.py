@@ -48,6 +48,35 @@ def test_per_weight_scales_the_draw_by_each_objects_weight():
         ratio.forces(seeds, [0.1, 0.0, 0.2])
 
 
+def test_cover_widens_each_objects_range_to_include_the_newton_levels():
+    seeds = list(range(3000))
+    plain = HoldForce("log_uniform", 0.15, 4.0, per_weight=True)
+    cover = HoldForce("log_uniform", 0.15, 4.0, per_weight=True, cover=[1.0, 8.0])
+    w = lambda m: m * 9.81  # noqa: E731
+    light, heavy, middle = [0.05] * 3000, [1.4] * 3000, [0.4] * 3000
+    # a 50 g object (0.49 N): 0.15 x weight .. 8 N instead of .. 1.96 N; log-uniform, so its median is the
+    # geometric mean of the widened ends
+    f = cover.forces(seeds, light)
+    assert f.min() >= 0.15 * w(0.05) and f.max() <= 8.0 and f.max() > 7.9
+    assert np.median(f) == pytest.approx(math.sqrt(0.15 * w(0.05) * 8.0), rel=0.05)
+    # a 1.4 kg object (13.7 N): from 1 N instead of 2.06 N, up to 4 x weight
+    f = cover.forces(seeds, heavy)
+    assert f.min() >= 1.0 and f.min() < 1.05 and f.max() <= 4.0 * w(1.4)
+    # a 0.4 kg object's range (0.59-15.7 N) already includes 1-8 N: the same forces as without cover
+    np.testing.assert_allclose(cover.forces(seeds, middle), plain.forces(seeds, middle), rtol=1e-12)
+    # each attempt keeps its own draw: the same seed sits at the same place in its object's range
+    np.testing.assert_allclose(cover.forces([7], [0.05]), cover.forces([3, 7], [1.0, 0.05])[1:])
+
+
+@pytest.mark.parametrize("kwargs", [dict(kind="log_uniform", low=0.15, high=4.0, cover=[1.0, 8.0]),
+                                    dict(kind="fixed", low=1.0, per_weight=True, cover=[1.0, 8.0]),
+                                    dict(kind="log_uniform", low=0.15, high=4.0, per_weight=True, cover=[8.0, 1.0]),
+                                    dict(kind="log_uniform", low=0.15, high=4.0, per_weight=True, cover=[1.0])])
+def test_cover_is_refused_where_it_cannot_widen_a_per_weight_range(kwargs):
+    with pytest.raises(ValueError, match="HoldForce.cover"):
+        HoldForce(**kwargs)
+
+
 def test_force_draw_is_independent_of_the_grasp_perturbation_stream():
     # GraspPerturbation draws from default_rng([seed, attempt]); the force must not reuse that stream
     seeds = range(2000)

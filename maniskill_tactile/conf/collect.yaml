@@ -66,7 +66,9 @@ attempt:
   # newton range of the first grip study; null = the fixed 2.5 N hold of the first datasets.
   episode_config:
     _target_: maniskill_tactile.grasp.episode.EpisodeConfig
-    hold_force_dist: {kind: log_uniform, low: 0.15, high: 4.0, per_weight: true}
+    # cover: [lo, hi] newtons every object's range also includes (min(low x weight, lo) .. max(high x weight, hi)), for a
+    # predictor that grasp selection asks about fixed force levels (hold_forces=[1,2,4,8] -> cover: [1, 8])
+    hold_force_dist: {kind: log_uniform, low: 0.15, high: 4.0, per_weight: true, cover: null}
   fake:                 # FakeEnv fields for backend=fake
     image_size: 16
     tactile_size: [12, 10]

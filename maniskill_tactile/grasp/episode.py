@@ -46,12 +46,18 @@ class HoldForce:
 
     ``per_weight``: ``low`` and ``high`` are multiples of the grasped object's weight m * g (N per N) instead of
     newtons, so every object is gripped from too weakly to amply whatever its mass (`forces` scales the draw).
+
+    ``cover`` (with per_weight; newtons ``[lo, hi]``): each object's range is widened to include lo-hi N, i.e. it
+    runs from min(low x weight, lo) to max(high x weight, hi). A predictor asked about fixed force levels (grasp
+    selection's ``hold_forces``) has then seen every level on every object: with 0.15-4 x weight alone the scissors'
+    samples end at 3.2 N and the nine-hole peg's begin at 2.2 N, so 8 N and 1 N were extrapolations there.
     """
 
     kind: str = "fixed"  # one of HOLD_FORCE_KINDS
     low: float = 2.5  # N, or x the object's weight with per_weight (the fixed value for kind="fixed")
     high: float | None = None  # same unit, > low; required unless kind="fixed"
     per_weight: bool = False
+    cover: tuple[float, float] | None = None  # N, with per_weight: a range every object's range includes
 
     def __post_init__(self):
         if self.kind not in HOLD_FORCE_KINDS:
@@ -60,25 +66,45 @@ class HoldForce:
             raise ValueError(f"HoldForce.low must be > 0 N, got {self.low}")
         if self.kind != "fixed" and (self.high is None or not self.high > self.low):
             raise ValueError(f"HoldForce({self.kind!r}) needs high > low, got low={self.low}, high={self.high}")
+        if self.cover is not None:
+            cover = tuple(float(c) for c in self.cover)
+            if not self.per_weight or self.kind == "fixed":
+                raise ValueError("HoldForce.cover widens a per-weight range: it needs per_weight=True and a kind "
+                                 f"other than 'fixed', got kind={self.kind!r}, per_weight={self.per_weight}")
+            if len(cover) != 2 or not 0 < cover[0] < cover[1]:
+                raise ValueError(f"HoldForce.cover must be [lo, hi] newtons with 0 < lo < hi, got {self.cover!r}")
+            self.cover = cover
 
     def draw(self, seeds) -> np.ndarray:
         """[B] float64 newtons, one per attempt seed."""
         if self.kind == "fixed":
             return np.full(len(seeds), float(self.low))
-        u = np.array([np.random.default_rng([int(s), _FORCE_STREAM]).random() for s in seeds])
+        return self._span(self._unit(seeds), self.low, self.high)
+
+    @staticmethod
+    def _unit(seeds) -> np.ndarray:
+        """[B] U(0, 1), one per attempt seed, from a stream of its own (not the grasp perturbation's)."""
+        return np.array([np.random.default_rng([int(s), _FORCE_STREAM]).random() for s in seeds])
+
+    def _span(self, u, low, high):
+        """The draw u in [0, 1] placed in [low, high] (scalars or [B]) by the kind."""
         if self.kind == "uniform":
-            return self.low + u * (self.high - self.low)
-        return np.exp(np.log(self.low) + u * (np.log(self.high) - np.log(self.low)))
+            return low + u * (high - low)
+        return np.exp(np.log(low) + u * (np.log(high) - np.log(low)))
 
     def forces(self, seeds, masses) -> np.ndarray:
-        """[B] float64 newtons: `draw`, times each attempt's object weight (masses [B] kg) when ``per_weight``."""
-        f = self.draw(seeds)
-        if self.per_weight:
-            m = np.asarray(masses, dtype=np.float64).reshape(-1)
-            if m.shape != f.shape or not (m > 0).all():
-                raise ValueError(f"HoldForce(per_weight=True) needs one positive mass per attempt, got {masses!r}")
-            f = f * m * GRAVITY
-        return f
+        """[B] float64 newtons: `draw`, times each attempt's object weight (masses [B] kg) when ``per_weight``,
+        widened to ``cover`` where set."""
+        if not self.per_weight:
+            return self.draw(seeds)
+        m = np.asarray(masses, dtype=np.float64).reshape(-1)
+        if m.shape != (len(seeds),) or not (m > 0).all():
+            raise ValueError(f"HoldForce(per_weight=True) needs one positive mass per attempt, got {masses!r}")
+        if self.cover is None:
+            return self.draw(seeds) * m * GRAVITY
+        weight = m * GRAVITY
+        low, high = np.minimum(self.low * weight, self.cover[0]), np.maximum(self.high * weight, self.cover[1])
+        return self._span(self._unit(seeds), low, high)
 
 
 @dataclass

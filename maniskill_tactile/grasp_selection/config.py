@@ -22,7 +22,7 @@ from .rule import check_skip_reasons
 SPLITS = ("known", "unknown")
 CANDIDATE_SOURCES = ("perturb", "detector")
 PROTOCOLS = ("restore", "deployable")
-OBJECTIVES = ("likely", "gentle", "first_sure")
+OBJECTIVES = ("likely", "gentle", "first_sure", "first_valid_gentle")
 
 
 @dataclass
@@ -53,7 +53,9 @@ class SelectionConfig:
     objective: str = "likely"
     """"likely": the most likely to hold (`choose`); "gentle": the lowest hold force whose P(success) >= `tau`
     (`choose_gentle`; needs hold_forces); "first_sure": the first candidate in probe order with P(success) >= `tau`
-    (`choose_first_sure`; in the deployable protocol it is lifted as held, with no further probes)."""
+    (`choose_first_sure`; in the deployable protocol it is lifted as held, with no further probes);
+    "first_valid_gentle" (deployable, with hold_forces): the first touch-valid grasp, lifted as held at its first
+    level with P(success) >= `tau`, else at its strongest (`choose_first_valid_gentle`: no re-grasp after probing)."""
     tau: float = 0.8
     """P(success) a gentle choice must reach."""
     protocol: str = "restore"
@@ -112,8 +114,11 @@ class SelectionConfig:
         check_skip_reasons(self.skip_reasons)
         if self.objective not in OBJECTIVES:
             raise ValueError(f"SelectionConfig.objective must be one of {OBJECTIVES}, got {self.objective!r}")
-        if self.objective == "gentle" and not self.hold_forces:
-            raise ValueError("SelectionConfig.objective='gentle' needs hold_forces (the levels to choose among)")
+        if self.objective in ("gentle", "first_valid_gentle") and not self.hold_forces:
+            raise ValueError(f"SelectionConfig.objective={self.objective!r} needs hold_forces (the levels to choose among)")
+        if self.objective == "first_valid_gentle" and self.protocol != "deployable":
+            raise ValueError("SelectionConfig.objective='first_valid_gentle' is a probing robot's rule: it needs "
+                             "protocol='deployable'")
         if self.hold_forces is not None and (not self.hold_forces or min(self.hold_forces) <= 0):
             raise ValueError(f"SelectionConfig.hold_forces must be a non-empty list of forces > 0 N, got {self.hold_forces!r}")
         if not 0.0 <= self.tau <= 1.0:

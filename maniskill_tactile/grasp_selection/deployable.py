@@ -32,6 +32,11 @@ K grasps give K x L candidates (grasp-major) for the price of K closes. The arms
 ``objective="first_sure"`` (with or without levels) is the sequential robot: it stops at the first probe predicted to
 hold (P >= tau, touch-valid) and lifts it as held, from that capture; only where no probe reaches tau is the most
 likely one grasped again after all probes.
+
+``objective="first_valid_gentle"`` (with levels) never grasps again: the robot stops at the first touch-valid grasp
+and lifts it as held at its first level predicted to hold, else where its squeeze test ends -- the first-valid arm
+with the predictor lowering the force. (Its probes after that grasp, which the simulator still runs for the other
+arms, are not used; no later probe is physics the lift depends on, since it is lifted from its own capture.)
 """
 
 from __future__ import annotations
@@ -64,7 +69,14 @@ from maniskill_tactile.grasp.planner import GraspPlanner
 
 from .config import SelectionConfig
 from .online import Predictor, candidate_grasps, detector_candidates, episode_batches, object_envs
-from .rule import check_skip_reasons, choose, choose_first_sure, choose_gentle, selectable_mask
+from .rule import (
+    check_skip_reasons,
+    choose,
+    choose_first_sure,
+    choose_first_valid_gentle,
+    choose_gentle,
+    selectable_mask,
+)
 
 log = logging.getLogger(__name__)
 
@@ -139,6 +151,8 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         chosen = choose_gentle(prob, valid, hold_force, cfg.tau)
     elif cfg.objective == "first_sure":
         chosen, held = choose_first_sure(prob, valid, cfg.tau)
+    elif cfg.objective == "first_valid_gentle":
+        chosen, held = choose_first_valid_gentle(prob, valid, cfg.tau, n_lv)
     else:
         chosen = choose(prob, valid, cfg.margin)[1]
 

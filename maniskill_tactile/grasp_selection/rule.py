@@ -56,6 +56,28 @@ def choose_first_sure(prob: np.ndarray, valid: np.ndarray, tau: float) -> tuple[
     return np.where(sure.any(1), sure.argmax(1), score.argmax(1)), sure.any(1)
 
 
+def choose_first_valid_gentle(prob: np.ndarray, valid: np.ndarray, tau: float, n_levels: int
+                              ) -> tuple[np.ndarray, np.ndarray]:
+    """([B] chosen index, [B] bool held) of a robot that stops at the first selectable grasp: candidates are
+    grasp-major, `n_levels` force levels per grasp in probe (ascending) order. It lifts that grasp, as held, at its
+    first selectable level with P(success) >= `tau`, else at its last selectable level (its strongest); the
+    predictor only lowers the force. Where no grasp is selectable: `choose_first_sure`'s fallback, held False."""
+    b, kl = prob.shape
+    if kl % n_levels:
+        raise ValueError(f"choose_first_valid_gentle: {kl} candidates are not grasps x {n_levels} levels")
+    g_valid = valid.reshape(b, -1, n_levels)
+    has = g_valid.any(2)
+    first = has.argmax(1)  # the first selectable grasp (0 where none)
+    rows = np.arange(b)
+    lv_valid = g_valid[rows, first]
+    sure = lv_valid & (prob.reshape(b, -1, n_levels)[rows, first] >= tau)
+    last = n_levels - 1 - lv_valid[:, ::-1].argmax(1)
+    level = np.where(sure.any(1), sure.argmax(1), last)
+    fallback, _ = choose_first_sure(prob, valid, tau)
+    held = has.any(1)
+    return np.where(held, first * n_levels + level, fallback), held
+
+
 def selectable_mask(reasons: list[list[str]], skip: Sequence[str] = keys.REJECT_REASONS) -> np.ndarray:
     """[B][K] reject reasons -> [B,K] bool, True where the candidate was kept ("") or its reason is not in `skip`."""
     return np.array([[r == "" or r not in skip for r in row] for row in reasons], dtype=bool)
