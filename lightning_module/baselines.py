@@ -108,6 +108,54 @@ def fit_mass_rule(counts: TrainCounts, mass: Mapping[str, float]) -> MassRule:
     return MassRule(threshold=best[1], light_succeeds=best[2], train_acc=best[0] / int(fail.sum() + succ.sum()))
 
 
+@dataclass(frozen=True)
+class ObjectForceRule:
+    """P(success) = sigmoid(a + b ln F) of the commanded hold force F (N), one (a, b) per training object, fitted on
+    its rows; an object without rows gets the fit of all rows pooled (as the per-object majority falls back to the
+    overall one). It is what knowing the object gives a force choice: the cheapest rival of a learned predictor
+    asked "does this grasp hold at 2 N?" (grasp selection's ``hold_forces``)."""
+
+    coef: Mapping[str, tuple[float, float]]
+    pooled: tuple[float, float]
+
+    def probability(self, object_id, force) -> np.ndarray:
+        f = np.asarray(force, dtype=np.float64).reshape(-1)
+        ids = np.asarray(object_id).reshape(-1)
+        if len(ids) != len(f) or not (f > 0).all():
+            raise ValueError(f"ObjectForceRule: one force > 0 N per object id, got {len(f)} forces for {len(ids)} ids")
+        names = [o.decode() if isinstance(o, bytes) else str(o) for o in ids]  # HDF5 strings read back as bytes
+        ab = np.array([self.coef.get(o, self.pooled) for o in names], dtype=np.float64).reshape(-1, 2)
+        return 1.0 / (1.0 + np.exp(-(ab[:, 0] + ab[:, 1] * np.log(f))))
+
+
+def _fit_logistic(x: np.ndarray, y: np.ndarray, ridge: float) -> tuple[float, float]:
+    """(a, b) of a ridge-penalised logistic regression of y on x (Newton's method; the ridge keeps an object whose
+    rows all share one label finite)."""
+    design = np.stack([np.ones_like(x), x], 1)
+    w = np.zeros(2)
+    for _ in range(100):
+        p = 1.0 / (1.0 + np.exp(-design @ w))
+        hess = design.T @ (design * (p * (1 - p))[:, None]) + ridge * np.eye(2)
+        step = np.linalg.solve(hess, design.T @ (p - y) + ridge * w)
+        w -= step
+        if np.abs(step).max() < 1e-10:
+            break
+    return float(w[0]), float(w[1])
+
+
+def fit_object_force_rule(object_id, force, label, ridge: float = 0.1) -> ObjectForceRule:
+    """`ObjectForceRule` from training rows: object ids, commanded hold forces (N, > 0) and 0/1 labels."""
+    ids, f, y = (np.asarray(a).reshape(-1) for a in (object_id, force, label))
+    if not len(ids) or not len(ids) == len(f) == len(y):
+        raise ValueError(f"fit_object_force_rule: object_id, force and label need one entry per row, got "
+                         f"{len(ids)}, {len(f)}, {len(y)}")
+    if not (f > 0).all():
+        raise ValueError("fit_object_force_rule: every commanded hold force must be > 0 N (the rule reads ln F)")
+    x, y = np.log(f.astype(np.float64)), y.astype(np.float64)
+    coef = {str(o): _fit_logistic(x[ids == o], y[ids == o], ridge) for o in np.unique(ids)}
+    return ObjectForceRule(coef=coef, pooled=_fit_logistic(x, y, ridge))
+
+
 def auroc(prob, label) -> float | None:
     """Mann–Whitney AUROC (ties count one half); None unless both classes are present."""
     p, y = np.asarray(prob, dtype=np.float64), np.asarray(label).astype(int)

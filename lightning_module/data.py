@@ -38,6 +38,7 @@ def dataset_keys(modalities, touch_source: str = "rgb") -> dict[str, str]:
         keys.VISION: keys.SIDE_RGB,
         keys.DEPTH_MODALITY: keys.SIDE_DEPTH,
         keys.FORCE_MODALITY: keys.PAD_FORCE,
+        keys.HOLD_MODALITY: keys.HOLD_FORCE,
         keys.TOUCH_LEFT: keys.TACTILE_LEFT_RGB if touch_source == "rgb" else keys.TACTILE_LEFT_DEFORMATION,
         keys.TOUCH_RIGHT: keys.TACTILE_RIGHT_RGB if touch_source == "rgb" else keys.TACTILE_RIGHT_DEFORMATION,
     }
@@ -69,9 +70,10 @@ def to_chw(arr: np.ndarray) -> torch.Tensor:
 
 
 def to_tensor(modality: str, arr: np.ndarray) -> torch.Tensor:
-    """One sample's array as the model reads it: images via `to_chw`, vectors ([C] float32) as they are."""
+    """One sample's array as the model reads it: images via `to_chw`, vectors as [C] float32 (a scalar, the
+    commanded hold force, as [1])."""
     if modality in keys.VECTOR_MODALITIES:
-        return torch.as_tensor(arr, dtype=torch.float32)
+        return torch.as_tensor(arr, dtype=torch.float32).reshape(-1)
     return to_chw(arr)
 
 
@@ -203,7 +205,7 @@ class GraspDataModule(pl.LightningDataModule):
 
     @property
     def in_channels(self) -> dict[str, int]:
-        """Channels per modality (3 for RGB, 1 for depth / deformation, the vector's length for force)."""
+        """Channels per modality (3 for RGB, 1 for depth / deformation, the vector's length for force and hold)."""
         return {m: 3 if k.endswith("_rgb") else 2 if m == keys.FORCE_MODALITY else 1 for m, k in self.keys.items()}
 
     def _norm_stats(self) -> dict[str, dict[str, list[float]]]:

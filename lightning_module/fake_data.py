@@ -72,6 +72,7 @@ def _write_shard(path: Path, rows: list[dict], meta: pd.DataFrame) -> None:
     sample = {key: np.stack([r[key] for r in rows]) for key in keys.IMAGE_KEYS}
     sample.update({
         keys.PAD_FORCE: np.asarray(meta["pad_force"].tolist(), np.float32),
+        keys.HOLD_FORCE: meta["hold_force"].to_numpy(np.float32),
         keys.GRIPPER_WIDTH: meta["gripper_width"].to_numpy(np.float32),
         keys.GRASP: np.asarray(meta["grasp"].tolist(), np.float32),
         keys.OBJECT_POSE: np.asarray(meta["object_pose"].tolist(), np.float32),
@@ -119,6 +120,7 @@ def make_fake_dataset(
     meta["seed"] = seed * 1_000_003 + np.arange(len(meta))
     # a held grasp is squeezed 3 N harder (with signal): the force modality has something to learn
     meta["pad_force"] = [list(rng.uniform(2.0, 6.0, 2) + 3.0 * y * signal) for y in meta["label"]]
+    meta["hold_force"] = [float(np.mean(f)) for f in meta["pad_force"]]  # the command the pads settled at
     meta["gripper_width"] = rng.uniform(0.02, 0.07, len(meta)).astype(np.float32)
     meta["grasp"] = [[*rng.uniform(-0.1, 0.1, 2), 0.03, rng.uniform(-np.pi, np.pi), 0.05, 1.0] for _ in objs]
     meta["object_pose"] = [[*rng.uniform(-0.1, 0.1, 2), 0.03, 1.0, 0.0, 0.0, 0.0] for _ in objs]

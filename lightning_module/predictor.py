@@ -86,8 +86,12 @@ def obs_to_dataset_batch(obs: dict) -> dict:
 
 def _image_tensor(key: str, arr) -> torch.Tensor:
     """HWC uint8 RGB or HW metres (optionally HW1; integer depth = ManiSkill millimetres) -> [B,C,H,W]; the pad
-    forces [B,2] (or [2]) newtons -> [B,2] float32."""
+    forces [B,2] (or [2]) newtons -> [B,2] float32; the commanded hold force [B] (or a scalar) -> [B,1]."""
     t = torch.as_tensor(np.asarray(arr) if not isinstance(arr, torch.Tensor) else arr)
+    if key == keys.HOLD_FORCE:
+        if t.ndim > 1:
+            raise ValueError(f"{key}: expected [B] or a scalar newtons (the commanded hold force), got {tuple(t.shape)}")
+        return t.float().reshape(-1, 1)
     if key == keys.PAD_FORCE:
         t = t if t.ndim == 2 else t[None]
         if t.ndim != 2 or t.shape[1] != 2:
@@ -183,3 +187,42 @@ class EnsemblePredictor:
     def predict(self, batch: dict) -> np.ndarray:
         """Mean success probability over the members, float32 [B]."""
         return self.member_probabilities(batch).mean(0)
+
+
+class ObjectForcePredictor:
+    """`baselines.ObjectForceRule` behind the predictor interface: P(success) from each candidate's object id and
+    commanded hold force (keys.OBJECT_ID, keys.HOLD_FORCE), no image -- what knowing the object gives grasp
+    selection's force choice. Fitted on a dataset's known rows (`from_dataset`); unknown objects get the pooled fit."""
+
+    modalities: list[str] = []
+
+    def __init__(self, rule):
+        self.rule = rule
+
+    @classmethod
+    def from_dataset(cls, root: str | Path) -> ObjectForcePredictor:
+        from maniskill_tactile.dataset.index import read_index
+        from maniskill_tactile.dataset.shards import ShardReader
+
+        from .baselines import fit_object_force_rule
+
+        index = read_index(root, check_shards=False)
+        known = index[index["split"] == "known"]
+        if known.empty:
+            raise ValueError(f"ObjectForcePredictor: {root} has no known rows to fit on")
+        reader = ShardReader(root)
+        try:
+            force = [float(reader.read(r.shard, r.row, [keys.HOLD_FORCE])[0]) for r in known.itertuples()]
+        except KeyError as e:
+            raise ValueError(f"ObjectForcePredictor: {root} has no per-attempt {keys.HOLD_FORCE!r} (collected with "
+                             f"a fixed hold?); the rule needs the commanded force of every row ({e})") from None
+        finally:
+            reader.close()
+        return cls(fit_object_force_rule(known["object_id"].to_numpy(), force, known["label"].to_numpy()))
+
+    def predict(self, batch: dict) -> np.ndarray:
+        """Success probabilities, float32 [B]."""
+        for k in (keys.OBJECT_ID, keys.HOLD_FORCE):
+            if k not in batch:
+                raise KeyError(f"ObjectForcePredictor needs {k!r} in the batch, got {sorted(batch)}")
+        return self.rule.probability(batch[keys.OBJECT_ID], batch[keys.HOLD_FORCE]).astype(np.float32)

@@ -65,6 +65,7 @@ PAPER_LABELS = {
     "touch_left_force": "T(L)+F",  # not in the paper: one sensor plus the pad forces (its closing suggestion)
     "force": "F",
     "vision_force": "V+F",  # not in the paper: what the friction law needs, which object and how hard it is held
+    "vision_hold": "V+H",  # not in the paper: as V+F with the commanded hold force instead of the measured pad forces
 }
 PAPER_TABLE1 = {  # accuracy % mean, std
     "vision_depth_touch_both": (82.7, 0.6),

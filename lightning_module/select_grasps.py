@@ -36,7 +36,7 @@ from maniskill_tactile.grasp_selection.online import evaluate_selection
 from maniskill_tactile.grasp_selection.results import gentle_summary, object_gain_interval, replay, replayable
 from maniskill_tactile.grasp_selection.rule import also_chooses
 
-from .predictor import EnsemblePredictor, GraspStabilityPredictor
+from .predictor import EnsemblePredictor, GraspStabilityPredictor, ObjectForcePredictor
 
 log = logging.getLogger(__name__)
 
@@ -53,8 +53,9 @@ def load_predictor(checkpoint: Any, device: str | None = None):
 
 
 def run(cfg: SelectionConfig) -> dict:
-    if cfg.checkpoint is None:
-        raise ValueError("select_grasps: checkpoint= is required (a checkpoints/model.ckpt, or a list of them)")
+    if cfg.checkpoint is None and not cfg.baseline:
+        raise ValueError("select_grasps: checkpoint= is required (a checkpoints/model.ckpt, or a list of them), "
+                         "or baseline=object_force")
     if cfg.torch_threads:
         torch.set_num_threads(int(cfg.torch_threads))
     if cfg.dataset:
@@ -73,7 +74,7 @@ def run(cfg: SelectionConfig) -> dict:
     if cfg.dataset and not cfg.episode:
         cfg.episode = dataset_episode(cfg.dataset)
     recorder = CandidateRecorder(cfg.record) if cfg.record else None
-    predictor = load_predictor(cfg.checkpoint, cfg.device)
+    predictor = ObjectForcePredictor.from_dataset(cfg.dataset) if cfg.baseline else load_predictor(cfg.checkpoint, cfg.device)
     env_kwargs = OmegaConf.to_container(OmegaConf.create(cfg.env)) if cfg.env else {}
 
     def env_for(object_id: str):
@@ -89,8 +90,10 @@ def run(cfg: SelectionConfig) -> dict:
     if recorder is not None:
         log.info("recorded %d candidates -> %s", len(recorder.rows), recorder.close())
     result.update(
-        checkpoint=cfg.checkpoint if isinstance(cfg.checkpoint, str) else [str(p) for p in cfg.checkpoint],
-        modalities=predictor.modalities,
+        checkpoint=cfg.checkpoint if cfg.checkpoint is None or isinstance(cfg.checkpoint, str)
+        else [str(p) for p in cfg.checkpoint],
+        baseline=cfg.baseline,
+        modalities=list(predictor.modalities),
         scales=scales,
         config=OmegaConf.to_container(OmegaConf.structured(cfg)),
     )

@@ -27,7 +27,7 @@ TACTILE_RIGHT_RGB = "tactile_right_rgb"  # [N,h,w,3] uint8
 TACTILE_LEFT_DEFORMATION = "tactile_left_deformation"  # [N,h,w] float32 metres
 TACTILE_RIGHT_DEFORMATION = "tactile_right_deformation"  # [N,h,w] float32 metres
 PAD_FORCE = "pad_force"  # [N,2] float32 newtons (left, right)
-HOLD_FORCE = "hold_force"  # [N] float32 newtons: the commanded hold force (EpisodeConfig; metadata, not a model input)
+HOLD_FORCE = "hold_force"  # [N] float32 newtons: the commanded hold force (EpisodeConfig; the `hold` modality reads it)
 GRIPPER_WIDTH = "gripper_width"  # [N] float32 metres between the pads at capture
 GRASP = "grasp"  # [N,6] float32: x, y, z (m, world), yaw (rad), width (m), quality
 OBJECT_POSE = "object_pose"  # [N,7] float32: xyz + quaternion wxyz (world), at capture
@@ -54,8 +54,11 @@ DEPTH_MODALITY = "depth"
 TOUCH_LEFT = "touch_left"
 TOUCH_RIGHT = "touch_right"
 FORCE_MODALITY = "force"  # the measured pad forces (PAD_FORCE, [2] newtons): a vector, not an image
-MODALITIES = (VISION, DEPTH_MODALITY, TOUCH_LEFT, TOUCH_RIGHT, FORCE_MODALITY)
-VECTOR_MODALITIES = (FORCE_MODALITY,)
+# the commanded hold force (HOLD_FORCE, [1] newtons): what the robot asks its gripper for, known before any reading;
+# the measured pad forces scatter around it (a heavy object leans on one pad: 3.7 / 16.3 N at a 5 N command)
+HOLD_MODALITY = "hold"
+MODALITIES = (VISION, DEPTH_MODALITY, TOUCH_LEFT, TOUCH_RIGHT, FORCE_MODALITY, HOLD_MODALITY)
+VECTOR_MODALITIES = (FORCE_MODALITY, HOLD_MODALITY)
 
 # --- attempt outcomes (one reason per rejected attempt; None/"" = kept) ---------------------------------------
 REJECT_MISSED = "missed"  # neither pad touched the object

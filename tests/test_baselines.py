@@ -116,3 +116,32 @@ def test_summarize_counts_samples_and_evaluations_and_pairs_the_difference():
     # only x holds both classes: f0 ranks it right (1.0), f1 ties (0.5)
     assert s["within_auroc"] == {"mean": pytest.approx(0.75), "pairs": 2, "objects": 1}
     assert "mass_rule" not in s["rules"]
+
+
+def test_object_force_rule_places_each_objects_threshold_and_pools_for_the_rest():
+    # object "light" holds from 2 N, "heavy" from 8 N (log-uniform 1-20 N, 300 rows each): each fit crosses
+    # P = 0.5 at its own threshold, and an object with no rows gets the pooled fit, between the two
+    rng = np.random.default_rng(0)
+    f = np.exp(rng.uniform(0.0, np.log(20.0), 600))
+    obj = np.array(["light", "heavy"] * 300)
+    label = np.where(obj == "light", f > 2.0, f > 8.0).astype(int)
+    rule = bl.fit_object_force_rule(obj, f, label)
+    p = rule.probability(["light"] * 3 + ["heavy"] * 3, [1.0, 2.0, 4.0, 4.0, 8.0, 16.0])
+    assert p[0] < 0.1 and 0.2 < p[1] < 0.8 and p[2] > 0.9
+    assert p[3] < 0.1 and 0.2 < p[4] < 0.8 and p[5] > 0.9
+    a, b = rule.coef["light"]
+    assert math.exp(-a / b) == pytest.approx(2.0, rel=0.15) and b > 0  # the fitted 50 % force
+    assert rule.probability([b"light"], [4.0])[0] == p[2]  # an id read back from HDF5 (bytes) is the same object
+    pooled = rule.probability(["never_seen"], [4.0])[0]
+    assert p[3] < pooled < p[2]
+
+
+def test_object_force_rule_refuses_bad_rows():
+    with pytest.raises(ValueError, match="> 0 N"):
+        bl.fit_object_force_rule(["a", "a"], [1.0, 0.0], [0, 1])
+    with pytest.raises(ValueError, match="one entry per row"):
+        bl.fit_object_force_rule(["a"], [1.0, 2.0], [0, 1])
+    rule = bl.fit_object_force_rule(["a", "a"], [1.0, 4.0], [0, 1])  # one label per force: the ridge keeps it finite
+    assert np.isfinite(rule.coef["a"]).all()
+    with pytest.raises(ValueError, match="one force > 0 N per object id"):
+        rule.probability(["a", "a"], [1.0])

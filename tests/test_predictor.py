@@ -120,3 +120,24 @@ def test_ensemble_is_the_mean_of_its_members(run):
             load_predictor(bad, "cpu")
     with pytest.raises(ValueError, match="at least one"):
         EnsemblePredictor([])
+
+
+def test_object_force_predictor_fits_a_datasets_known_rows_and_reads_id_and_command(tmp_path):
+    from lightning_module.fake_data import make_fake_dataset
+    from lightning_module.predictor import ObjectForcePredictor
+    from maniskill_tactile.grasp_selection.config import SelectionConfig
+
+    root = make_fake_dataset(tmp_path / "ds", n_samples=40, n_unknown=0, side_size=(16, 16), tactile_size=(12, 10))
+    pred = ObjectForcePredictor.from_dataset(root)
+    ids = np.array(sorted(pred.rule.coef), dtype=object)
+    # the fake pads are squeezed 3 N harder on a held grasp, and the command is the pads' mean: more force, likelier
+    lo, hi = (pred.predict({keys.OBJECT_ID: ids, keys.HOLD_FORCE: np.full(len(ids), f, np.float32)}) for f in (2.0, 9.0))
+    assert lo.shape == (len(ids),) and lo.dtype == np.float32 and (hi > lo).all()
+    with pytest.raises(KeyError, match="hold_force"):
+        pred.predict({keys.OBJECT_ID: ids})
+    # the baseline replaces a checkpoint and needs the dataset it is fitted on
+    SelectionConfig(baseline="object_force", dataset=str(root))
+    with pytest.raises(ValueError, match="give a dataset and no checkpoint"):
+        SelectionConfig(baseline="object_force", checkpoint="x.ckpt", dataset=str(root))
+    with pytest.raises(ValueError, match="baseline must be one of"):
+        SelectionConfig(baseline="mass", dataset=str(root))

@@ -29,8 +29,10 @@ MODALITY_SETS = {
     "vision_depth_touch_both": ["depth", "touch_left", "touch_right", "vision"],
     "touch_left_force": ["force", "touch_left"],
     "vision_force": ["force", "vision"],
+    "vision_hold": ["hold", "vision"],
 }
-NOT_IN_THE_ABLATION = {"vision_force"}  # what the friction law needs (issue 14's grip study), run beside it
+# what the friction law needs (issue 14's grip study), and its commanded-force variant (issue 18), run beside it
+NOT_IN_THE_ABLATION = {"vision_force", "vision_hold"}
 
 
 @pytest.fixture(scope="module")
@@ -163,6 +165,24 @@ def test_force_modality_is_a_vector_through_data_model_and_predictor(tiny, tmp_p
     assert p.shape == (2,) and np.all((p > 0) & (p < 1))
     with pytest.raises(ValueError, match="pad_force"):
         pred.predict({keys.PAD_FORCE: np.zeros((2, 3), np.float32)})
+
+
+def test_hold_modality_reads_the_commanded_force_as_a_one_channel_vector(tiny, tmp_path):
+    from lightning_module.predictor import GraspStabilityPredictor
+
+    dm = GraspDataModule(tiny, ["hold", "vision"], batch_size=8, norm_samples=16)
+    dm.setup()
+    assert dm.in_channels["hold"] == 1 and dm.keys["hold"] == keys.HOLD_FORCE
+    batch = next(iter(dm.train_dataloader()))
+    assert batch["hold"].shape == (8, 1) and batch["hold"].dtype == torch.float32
+    m = train(_cfg(_tiny_overrides(tiny, tmp_path, "modality=vision_hold")))
+    pred = GraspStabilityPredictor.from_checkpoint(m["checkpoint"], device="cpu")
+    rgb = np.zeros((2, 32, 32, 3), np.uint8)
+    # the predictor takes the command as a grasp selection batch has it: one float per sample
+    p = pred.predict({keys.SIDE_RGB: rgb, keys.HOLD_FORCE: np.array([1.0, 8.0], np.float32)})
+    assert p.shape == (2,) and np.all((p > 0) & (p < 1))
+    with pytest.raises(ValueError, match="hold_force"):
+        pred.predict({keys.SIDE_RGB: rgb, keys.HOLD_FORCE: np.zeros((2, 2), np.float32)})
 
 
 def test_log_force_scale_standardises_the_log_and_old_checkpoints_stay_linear():

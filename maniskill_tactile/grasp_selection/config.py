@@ -22,6 +22,7 @@ from .rule import check_skip_reasons
 SPLITS = ("known", "unknown")
 CANDIDATE_SOURCES = ("perturb", "detector")
 PROTOCOLS = ("restore", "deployable")
+BASELINES = (None, "object_force")
 OBJECTIVES = ("likely", "gentle", "first_sure", "first_valid_gentle")
 
 
@@ -31,6 +32,9 @@ class SelectionConfig:
 
     checkpoint: Any = None
     """CLI: a trained model's ``checkpoints/model.ckpt``, or a list of them (their mean P(success))."""
+    baseline: str | None = None
+    """CLI: instead of a checkpoint, "object_force": the per-object force rule fitted on `dataset`'s known rows
+    (`lightning_module.baselines.ObjectForceRule`: P from the object id and the commanded hold force alone)."""
     dataset: str | None = None
     """CLI: a dataset folder; objects, scales and known/unknown splits come from its index.csv."""
     objects: list[str] = field(default_factory=list)
@@ -112,6 +116,11 @@ class SelectionConfig:
         if self.splits is not None and (not self.splits or set(self.splits) - set(SPLITS)):
             raise ValueError(f"SelectionConfig.splits must be a non-empty subset of {list(SPLITS)}, got {self.splits!r}")
         check_skip_reasons(self.skip_reasons)
+        if self.baseline not in BASELINES:
+            raise ValueError(f"SelectionConfig.baseline must be one of {BASELINES}, got {self.baseline!r}")
+        if self.baseline and (self.checkpoint is not None or not self.dataset):
+            raise ValueError(f"SelectionConfig.baseline={self.baseline!r} is fitted on dataset= and replaces "
+                             "checkpoint=: give a dataset and no checkpoint")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"SelectionConfig.objective must be one of {OBJECTIVES}, got {self.objective!r}")
         if self.objective in ("gentle", "first_valid_gentle") and not self.hold_forces:
