@@ -82,8 +82,10 @@ def main(argv=None) -> int:
     probs, valid, label, force = episodes(args.candidates, predictors, args.levels)
     rows = np.arange(len(label))
     top = args.levels - 1
+    first_valid, _ = choose_first_valid_gentle(np.zeros_like(force), valid, 2.0, args.levels)  # never sure: top
     print(f"{args.candidates}: {len(label)} episodes; strongest fixed (first grasp at {force[0, top]:g} N) "
-          f"{label[:, top].mean():.3f}; oracle {label.any(1).mean():.3f}")
+          f"{label[:, top].mean():.3f}; first valid at its strongest level {label[rows, first_valid].mean():.3f}; "
+          f"oracle {label.any(1).mean():.3f}, among touch-valid candidates {(label & valid).any(1).mean():.3f}")
     sel = np.ones_like(valid) if args.any_grasp else valid
     for name, p in probs.items():
         cells = []
