@@ -538,6 +538,17 @@ def test_first_valid_gentle_stops_at_the_first_valid_grasp_and_only_lowers_its_f
         choose_first_valid_gentle(prob, valid, 0.9, 4)
 
 
+def test_first_valid_capture_follows_the_validity_rule_not_skip_reasons():
+    from maniskill_tactile.grasp_selection.rule import first_valid_capture
+
+    # 2 grasps x 2 levels: row 0's grasp 0 is one_finger -> grasp 1 at its last level (3); row 1: grasp 0 kept ->
+    # 1; row 2: nothing kept -> grasp 0's last level (1). A predictor allowed one_finger candidates
+    # (skip_reasons=[]) does not move this arm: it takes no skip_reasons at all
+    reasons = [["one_finger", "one_finger", "", ""], ["", "", "", ""], ["missed"] * 4]
+    assert first_valid_capture(reasons, 2).tolist() == [3, 1, 1]
+    assert first_valid_capture(reasons, 1).tolist() == [2, 0, 0]
+
+
 def test_first_valid_gentle_needs_force_levels_and_the_deployable_protocol():
     from maniskill_tactile.grasp_selection.config import SelectionConfig
 

@@ -75,6 +75,7 @@ from .rule import (
     choose_first_sure,
     choose_first_valid_gentle,
     choose_gentle,
+    first_valid_capture,
     selectable_mask,
 )
 
@@ -157,10 +158,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         chosen = choose(prob, valid, cfg.margin)[1]
 
     # arm: the first touch-valid grasp, lifted from its own last capture (the predictor's sequence up to there)
-    gvalid = valid.reshape(len(seeds), len(cands), n_lv)
-    first_grasp = np.where(gvalid.any(2).any(1), gvalid.any(2).argmax(1), 0)
-    last_level = n_lv - 1 - gvalid[np.arange(len(seeds)), first_grasp][:, ::-1].argmax(1)
-    first_valid = first_grasp * n_lv + last_level
+    first_valid = first_valid_capture(reason, n_lv)  # the validity rule's, whatever skip_reasons lets be chosen
     labels["first_valid"] = _lift_captures(env, captures, first_valid, episode)
 
     # arm: the predictor's choice -- lifted as held where the robot stopped probing there (first_sure), else

@@ -78,6 +78,19 @@ def choose_first_valid_gentle(prob: np.ndarray, valid: np.ndarray, tau: float, n
     return np.where(held, first * n_levels + level, fallback), held
 
 
+def first_valid_capture(reasons: list[list[str]], n_levels: int) -> np.ndarray:
+    """[B] index of the *first valid* arm's capture among grasp-major K x `n_levels` candidates: the first grasp
+    the validity rule keeps (its own verdict, not `skip_reasons`), at its last kept level (where its squeeze test
+    ends); grasp 0's last level where the rule keeps none."""
+    valid = selectable_mask(reasons)
+    b = len(valid)
+    g_valid = valid.reshape(b, -1, n_levels)
+    has = g_valid.any(2)
+    grasp = np.where(has.any(1), has.argmax(1), 0)
+    level = n_levels - 1 - g_valid[np.arange(b), grasp][:, ::-1].argmax(1)
+    return grasp * n_levels + level
+
+
 def selectable_mask(reasons: list[list[str]], skip: Sequence[str] = keys.REJECT_REASONS) -> np.ndarray:
     """[B][K] reject reasons -> [B,K] bool, True where the candidate was kept ("") or its reason is not in `skip`."""
     return np.array([[r == "" or r not in skip for r in row] for row in reasons], dtype=bool)
