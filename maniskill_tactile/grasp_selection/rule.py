@@ -56,39 +56,46 @@ def choose_first_sure(prob: np.ndarray, valid: np.ndarray, tau: float) -> tuple[
     return np.where(sure.any(1), sure.argmax(1), score.argmax(1)), sure.any(1)
 
 
+def _first_grasp(valid: np.ndarray, n_levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grasp-major [B, K x L] selectability -> ([B] first grasp with a selectable level, 0 where none; [B,L] its
+    levels' selectability; [B] its last selectable level, L-1 where none)."""
+    b, kl = valid.shape
+    if kl % n_levels:
+        raise ValueError(f"{kl} candidates are not grasps x {n_levels} levels")
+    g_valid = valid.reshape(b, -1, n_levels)
+    first = g_valid.any(2).argmax(1)
+    levels = g_valid[np.arange(b), first]
+    return first, levels, n_levels - 1 - levels[:, ::-1].argmax(1)
+
+
 def choose_first_valid_gentle(prob: np.ndarray, valid: np.ndarray, tau: float, n_levels: int
                               ) -> tuple[np.ndarray, np.ndarray]:
     """([B] chosen index, [B] bool held) of a robot that stops at the first selectable grasp: candidates are
     grasp-major, `n_levels` force levels per grasp in probe (ascending) order. It lifts that grasp, as held, at its
     first selectable level with P(success) >= `tau`, else at its last selectable level (its strongest); the
     predictor only lowers the force. Where no grasp is selectable: `choose_first_sure`'s fallback, held False."""
-    b, kl = prob.shape
-    if kl % n_levels:
-        raise ValueError(f"choose_first_valid_gentle: {kl} candidates are not grasps x {n_levels} levels")
-    g_valid = valid.reshape(b, -1, n_levels)
-    has = g_valid.any(2)
-    first = has.argmax(1)  # the first selectable grasp (0 where none)
-    rows = np.arange(b)
-    lv_valid = g_valid[rows, first]
-    sure = lv_valid & (prob.reshape(b, -1, n_levels)[rows, first] >= tau)
-    last = n_levels - 1 - lv_valid[:, ::-1].argmax(1)
+    try:
+        first, levels, last = _first_grasp(valid, n_levels)
+    except ValueError as e:
+        raise ValueError(f"choose_first_valid_gentle: {e}") from None
+    b = len(prob)
+    sure = levels & (prob.reshape(b, -1, n_levels)[np.arange(b), first] >= tau)
     level = np.where(sure.any(1), sure.argmax(1), last)
-    fallback, _ = choose_first_sure(prob, valid, tau)
-    held = has.any(1)
-    return np.where(held, first * n_levels + level, fallback), held
+    held = valid.any(1)
+    return np.where(held, first * n_levels + level, choose_first_sure(prob, valid, tau)[0]), held
+
+
+def first_valid_index(valid: np.ndarray, n_levels: int) -> np.ndarray:
+    """[B] index of the *first valid* arm's capture among grasp-major K x `n_levels` candidates, `valid` [B, K x L]:
+    the first grasp with a valid level, at its last valid level (where its squeeze test ends); grasp 0's last level
+    where none is valid."""
+    first, _, last = _first_grasp(valid, n_levels)
+    return first * n_levels + last
 
 
 def first_valid_capture(reasons: list[list[str]], n_levels: int) -> np.ndarray:
-    """[B] index of the *first valid* arm's capture among grasp-major K x `n_levels` candidates: the first grasp
-    the validity rule keeps (its own verdict, not `skip_reasons`), at its last kept level (where its squeeze test
-    ends); grasp 0's last level where the rule keeps none."""
-    valid = selectable_mask(reasons)
-    b = len(valid)
-    g_valid = valid.reshape(b, -1, n_levels)
-    has = g_valid.any(2)
-    grasp = np.where(has.any(1), has.argmax(1), 0)
-    level = n_levels - 1 - g_valid[np.arange(b), grasp][:, ::-1].argmax(1)
-    return grasp * n_levels + level
+    """`first_valid_index` of the validity rule's own verdict on [B][K x L] reject reasons (not `skip_reasons`)."""
+    return first_valid_index(selectable_mask(reasons), n_levels)
 
 
 def selectable_mask(reasons: list[list[str]], skip: Sequence[str] = keys.REJECT_REASONS) -> np.ndarray:
