@@ -26,7 +26,7 @@ from lightning_module.predictor import EnsemblePredictor, ObjectForcePredictor
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
 from maniskill_tactile.dataset.shards import ShardReader
-from maniskill_tactile.grasp_selection.rule import choose_first_valid_gentle
+from maniskill_tactile.grasp_selection.rule import choose_first_valid_gentle, first_valid_index
 
 TAUS = (0.5, 0.7, 0.8, 0.9, 0.95, 0.98)
 
@@ -82,10 +82,11 @@ def main(argv=None) -> int:
     probs, valid, label, force = episodes(args.candidates, predictors, args.levels)
     rows = np.arange(len(label))
     top = args.levels - 1
-    first_valid, _ = choose_first_valid_gentle(np.zeros_like(force), valid, 2.0, args.levels)  # never sure: top
+    first_valid = first_valid_index(valid, args.levels)  # the deployable protocol's first-valid arm
     print(f"{args.candidates}: {len(label)} episodes; strongest fixed (first grasp at {force[0, top]:g} N) "
           f"{label[:, top].mean():.3f}; first valid at its strongest level {label[rows, first_valid].mean():.3f}; "
-          f"oracle {label.any(1).mean():.3f}, among touch-valid candidates {(label & valid).any(1).mean():.3f}")
+          f"oracle {label.any(1).mean():.3f}, among touch-valid candidates {(label & valid).any(1).mean():.3f} "
+          f"(held where first valid drops: {((label & valid).any(1) & ~label[rows, first_valid]).mean():.3f})")
     sel = np.ones_like(valid) if args.any_grasp else valid
     for name, p in probs.items():
         cells = []
