@@ -226,3 +226,30 @@ class ObjectForcePredictor:
             if k not in batch:
                 raise KeyError(f"ObjectForcePredictor needs {k!r} in the batch, got {sorted(batch)}")
         return self.rule.probability(batch[keys.OBJECT_ID], batch[keys.HOLD_FORCE]).astype(np.float32)
+
+
+class ProductPredictor:
+    """P(success) as the product of its factors' P: a grasp is trusted only as far as every factor trusts it, as if
+    each judged an independent requirement. Grasp selection's ``prior=object_force`` multiplies a checkpoint's P (what
+    the images and pads say of this grasp) by `ObjectForcePredictor`'s (what this object needs at this commanded
+    force): the learned predictor cannot tell a heavy object from the side image, the per-object rule cannot see the
+    grasp. Reads the union of the factors' inputs."""
+
+    def __init__(self, factors: list):
+        if len(factors) < 2:
+            raise ValueError(f"ProductPredictor needs at least two factors, got {len(factors)}")
+        self.factors = list(factors)
+        self.modalities: list[str] = sorted({m for p in self.factors for m in p.modalities})
+        self.dataset_keys: dict[str, str] = {}
+        for p in self.factors:
+            for m in getattr(p, "members", [p]):
+                self.dataset_keys.update(getattr(m, "dataset_keys", {}))
+
+    def factor_probabilities(self, batch: dict) -> np.ndarray:
+        """Success probabilities of each factor, float32 [F,B] (a selection run stores them, so each factor alone
+        can be replayed on its episodes)."""
+        return np.stack([np.asarray(p.predict(batch), dtype=np.float32).reshape(-1) for p in self.factors])
+
+    def predict(self, batch: dict) -> np.ndarray:
+        """The product of the factors' success probabilities, float32 [B]."""
+        return self.factor_probabilities(batch).prod(0)

@@ -5,6 +5,9 @@
     python -m lightning_module.select_grasps checkpoint=... objects=[005_tomato_soup_can] unknown=[009_gelatin_box]
     # an ensemble: the mean P(success) of several checkpoints (each member's stored, see selection.replay)
     python -m lightning_module.select_grasps 'checkpoint=[A/model.ckpt,B/model.ckpt]' dataset=data/tiny k=12
+    # the gentlest force both the checkpoints and the per-object force rule trust (their P multiplied)
+    python -m lightning_module.select_grasps 'checkpoint=[...]' prior=object_force dataset=DATA protocol=deployable \\
+        'hold_forces=[1,2,4,8]' objective=first_valid_gentle tau=0.6 'skip_reasons=[]'
     # every candidate (rejected ones too) of other episodes as a training dataset for a ranking predictor
     python -m lightning_module.select_grasps checkpoint=... dataset=data/tiny splits=[known] seed=1 record=data/cand
 
@@ -36,7 +39,7 @@ from maniskill_tactile.grasp_selection.online import evaluate_selection
 from maniskill_tactile.grasp_selection.results import gentle_summary, object_gain_interval, replay, replayable
 from maniskill_tactile.grasp_selection.rule import also_chooses
 
-from .predictor import EnsemblePredictor, GraspStabilityPredictor, ObjectForcePredictor
+from .predictor import EnsemblePredictor, GraspStabilityPredictor, ObjectForcePredictor, ProductPredictor
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +78,8 @@ def run(cfg: SelectionConfig) -> dict:
         cfg.episode = dataset_episode(cfg.dataset)
     recorder = CandidateRecorder(cfg.record) if cfg.record else None
     predictor = ObjectForcePredictor.from_dataset(cfg.dataset) if cfg.baseline else load_predictor(cfg.checkpoint, cfg.device)
+    if cfg.prior:  # the checkpoint's P times the per-object force rule's
+        predictor = ProductPredictor([predictor, ObjectForcePredictor.from_dataset(cfg.dataset)])
     env_kwargs = OmegaConf.to_container(OmegaConf.create(cfg.env)) if cfg.env else {}
 
     def env_for(object_id: str):
@@ -93,6 +98,8 @@ def run(cfg: SelectionConfig) -> dict:
         checkpoint=cfg.checkpoint if cfg.checkpoint is None or isinstance(cfg.checkpoint, str)
         else [str(p) for p in cfg.checkpoint],
         baseline=cfg.baseline,
+        prior=cfg.prior,
+        factors=["checkpoint", cfg.prior] if cfg.prior else None,  # the order of factor_probability's rows
         modalities=list(predictor.modalities),
         scales=scales,
         config=OmegaConf.to_container(OmegaConf.structured(cfg)),

@@ -9,34 +9,51 @@ strongest. It prints each rule's lift success and mean commanded force beside th
 grasp at the top level) -- the trade-off curve a tau is chosen on, on episodes the test run does not use.
 
     python scripts/gentle_offline.py runs/probe-study/candidates-seed2 \\
-        --predictor reg=runs/grip-study11/train-regularised --predictor object_force=runs/grip-study11/data
+        --predictor reg=runs/grip-study11/train-regularised --predictor object_force=runs/grip-study11/data \\
+        --predictor 'reg*object_force=reg*object_force'
 
 No simulator: about 40 s for 1824 candidates and two ensembles on this 2-core CPU.
+
+    python scripts/gentle_offline.py --deployable RUN/grasp_selection_deployable.json
+
+replays the any-grasp rule (the planner's first grasp at its first level with P >= tau) on a deployable run
+instead: there the first grasp is lifted from every capture of its squeeze test, the path the robot takes, and a
+``prior=`` run stores each factor's probabilities, so the product and each factor alone are replayed.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from lightning_module.predictor import EnsemblePredictor, ObjectForcePredictor
+from lightning_module.predictor import EnsemblePredictor, ObjectForcePredictor, ProductPredictor
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
 from maniskill_tactile.dataset.shards import ShardReader
+from maniskill_tactile.grasp_selection.results import object_bootstrap
 from maniskill_tactile.grasp_selection.rule import choose_first_valid_gentle, first_valid_index
 
-TAUS = (0.5, 0.7, 0.8, 0.9, 0.95, 0.98)
+TAUS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
 
 
-def load(spec: str):
-    """NAME=PATH -> (name, predictor): PATH a folder of runs (every */checkpoints/model.ckpt, ensembled), or, for
-    the name object_force, the dataset the per-object force rule is fitted on."""
+def load(spec: str, loaded: dict | None = None):
+    """NAME=PATH -> (name, predictor): PATH a folder of runs (every */checkpoints/model.ckpt, ensembled); for
+    the name object_force, the dataset the per-object force rule is fitted on; or A*B, the product of the
+    predictors named A and B earlier (`ProductPredictor`, select_grasps' prior=object_force)."""
     name, _, path = spec.partition("=")
     if not path:
         raise SystemExit(f"--predictor expects NAME=PATH, got {spec!r}")
+    loaded = loaded or {}
+    if "*" in path:
+        parts = path.split("*")
+        missing = [p for p in parts if p not in loaded]
+        if missing:
+            raise SystemExit(f"--predictor {spec}: {missing} not named by an earlier --predictor (have {sorted(loaded)})")
+        return name, ProductPredictor([loaded[p] for p in parts])
     if name == "object_force":
         return name, ObjectForcePredictor.from_dataset(path)
     ckpts = sorted(Path(path).glob("*/checkpoints/model.ckpt"))
@@ -71,14 +88,83 @@ def episodes(root: Path, predictors: dict, levels: int):
             index["label"].to_numpy().reshape(shape).astype(bool), batch[keys.HOLD_FORCE].reshape(shape))  # fmt: skip
 
 
+def replay_deployable(result: dict, taus=TAUS) -> dict:
+    """{split: {"episodes", "strongest", "squeezed", "oracle", "gentlest", "rules": {name: {tau: (success, mean
+    force, gain vs strongest fixed, low, high)}}}}: the any-grasp force rule replayed at each tau on a deployable
+    run's episodes. Their first grasp was lifted from every capture of its squeeze test (``first_grasp_level_labels``),
+    so the rule's outcome at any tau is known; the run's predictor is replayed, and, for a ``prior=`` run, each
+    factor alone (``factor_probability``). Gains carry the object-resampled 95 % interval."""
+    n_lv = len(result.get("hold_forces") or [])
+    out = {}
+    for split, v in result["splits"].items():
+        eps = {o: d["episodes_detail"] for o, d in v["per_object"].items() if d["episodes_detail"]}
+        flat = [e for es in eps.values() for e in es]
+        if not flat or "first_grasp_level_labels" not in flat[0]:
+            raise ValueError(f"split {split}: no episodes with first_grasp_level_labels (a deployable run with "
+                             "hold_forces, written by session-12 code or later)")
+        lab = np.array([e["first_grasp_level_labels"] for e in flat], dtype=bool)
+        force = np.array([e["hold_force"][:n_lv] for e in flat])
+        holds = lab.any(1)
+        named = {"predictor": lambda e: np.array(e["probability"])}
+        for f, name in enumerate(result.get("factors") or []):
+            named[name] = lambda e, f=f: np.array(e["factor_probability"][f])
+        rules = {}
+        for name, prob_of in named.items():
+            rules[name] = {}
+            for tau in taus:
+                diff, got, frc = {}, [], []
+                for o, es in eps.items():
+                    p = np.stack([prob_of(e) for e in es])
+                    chosen, _ = choose_first_valid_gentle(p, np.ones(p.shape, dtype=bool), tau, n_lv)
+                    ok = np.array([e["first_grasp_level_labels"][c] for e, c in zip(es, chosen, strict=True)], dtype=float)
+                    diff[o] = ok - np.array([e["strongest_fixed_label"] for e in es])
+                    got += list(ok)
+                    frc += [e["hold_force"][c] for e, c in zip(es, chosen, strict=True)]
+                rules[name][tau] = (float(np.mean(got)), float(np.mean(frc)), *object_bootstrap(diff))
+        out[split] = {"episodes": len(flat), "strongest": float(np.mean([e["strongest_fixed_label"] for e in flat])),
+                      "squeezed": float(lab[:, -1].mean()), "oracle": float(holds.mean()),
+                      "gentlest": float(force[holds, lab[holds].argmax(1)].mean()) if holds.any() else float("nan"),
+                      "rules": rules}  # fmt: skip
+    return out
+
+
+def print_deployable(path: Path) -> None:
+    result = json.loads(path.read_text())
+    print(f"{path}: objective={result.get('objective')} tau={result.get('tau')}, levels {result.get('hold_forces')} N")
+    try:
+        replayed = replay_deployable(result)
+    except ValueError as e:
+        raise SystemExit(f"{path}: {e}") from None
+    for split, r in replayed.items():
+        print(f"  {split}: {r['episodes']} episodes; strongest fixed {r['strongest']:.3f}; squeezed strongest "
+              f"{r['squeezed']:.3f}; oracle along the squeeze test {r['oracle']:.3f}, its gentlest holding level "
+              f"{r['gentlest']:.2f} N mean where one holds")
+        for name, cells in r["rules"].items():
+            print(f"    {name:14s} " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * c[2]:+.1f} "
+                                                  f"[{100 * c[3]:+.1f}, {100 * c[4]:+.1f}])" for t, c in cells.items()))
+    print("  (success at mean commanded force; in brackets pp vs strongest fixed, 95 % interval resampling objects)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("candidates", type=Path, help="a recorded candidate dataset (select_grasps record=, hold_forces)")
-    ap.add_argument("--predictor", action="append", required=True, help="NAME=PATH (repeatable)")
+    ap.add_argument("candidates", type=Path, nargs="?",
+                    help="a recorded candidate dataset (select_grasps record=, hold_forces)")
+    ap.add_argument("--predictor", action="append", default=[], help="NAME=PATH (repeatable)")
     ap.add_argument("--levels", type=int, default=4, help="force levels per grasp in the recording (default 4)")
     ap.add_argument("--any-grasp", action="store_true", help="the planner's first grasp, valid or not")
+    ap.add_argument("--deployable", type=Path, action="append", default=[],
+                    help="a deployable run's grasp_selection_deployable.json instead (repeatable; no --predictor)")
     args = ap.parse_args(argv)
-    predictors = dict(load(s) for s in args.predictor)
+    if args.deployable:
+        for path in args.deployable:
+            print_deployable(path)
+        return 0
+    if args.candidates is None or not args.predictor:
+        ap.error("give a candidate dataset and --predictor, or --deployable JSON")
+    predictors: dict = {}
+    for spec in args.predictor:
+        name, predictor = load(spec, predictors)
+        predictors[name] = predictor
     probs, valid, label, force = episodes(args.candidates, predictors, args.levels)
     rows = np.arange(len(label))
     top = args.levels - 1

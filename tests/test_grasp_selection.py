@@ -610,10 +610,20 @@ def test_deployable_force_levels_squeeze_each_grasp_and_lift_the_gentlest(light)
     assert set(r["labels"]) == set(r["arm_force"]) == set(FORCE_ARMS)
     assert r["arm_force"]["first_choice"].tolist() == [2.5] and r["arm_force"]["strongest_fixed"].tolist() == [4.0]
     assert r["arm_force"]["predictor"].tolist() == [1.0] and r["arm_force"]["first_valid"].tolist() == [4.0]
+    assert r["arm_force"]["squeezed_strongest"].tolist() == [4.0]  # grasp 0 where its squeeze test ends
+    # grasp 0 lifted from each capture of its squeeze test: the last one is the squeezed-strongest arm
+    assert r["first_grasp_level_labels"].shape == (1, 2) and r["first_grasp_level_labels"].all()
+    assert r["labels"]["squeezed_strongest"].tolist() == r["first_grasp_level_labels"][:, -1].tolist()
+    assert r["factor_probability"] is None
     assert all(bool(r["labels"][a][0]) for a in FORCE_ARMS), r["labels"]  # 0.1 kg holds at 1 N (test_episode)
     # the sequential robot: with tau 0 it stops at the first valid probe (that grasp at 1 N) and lifts it as held
-    seq = deployed_episode(light, YawPredictor(), AnalyticPlanner(), [11],
+    # (asked through a product of two predictors: each factor's probabilities are stored, their product chooses)
+    from lightning_module.predictor import ProductPredictor
+
+    seq = deployed_episode(light, ProductPredictor([YawPredictor(), YawPredictor()]), AnalyticPlanner(), [11],
                            dataclasses.replace(cfg, objective="first_sure"))
+    f = seq["factor_probability"]
+    assert f.shape == (1, 2, 4) and np.allclose(f[:, 0], f[:, 1]) and np.allclose(seq["probability"], f.prod(1))
     assert int(seq["chosen"][0]) == 2 * g and seq["lifted_as_held"].tolist() == [True]
     assert seq["arm_force"]["predictor"].tolist() == [1.0] and bool(seq["labels"]["predictor"][0])
 
@@ -630,3 +640,15 @@ def test_evaluate_deployable_reports_each_split_and_object(make_task_env):
         (obj,) = split["per_object"].values()
         assert split["episodes"] == obj["episodes"] == 1 and len(obj["episodes_detail"]) == 1
         assert all(split[f"{arm}_success"] == obj[f"{arm}_success"] for arm in ARMS)
+
+
+def test_arms_of_names_the_squeezed_arm_only_where_a_result_has_it():
+    from maniskill_tactile.grasp_selection.deployable import ARMS, FORCE_ARMS, arms_of
+
+    assert arms_of({"hold_forces": None, "splits": {}}) == ARMS
+    new = {"hold_forces": [1.0, 8.0], "splits": {"known": {"squeezed_strongest_success": 0.9}}}
+    assert arms_of(new) == FORCE_ARMS
+    old = {"hold_forces": [1.0, 8.0], "splits": {"known": {"strongest_fixed_success": 0.9}}}  # written before the arm
+    assert "squeezed_strongest" not in arms_of(old) and "strongest_fixed" in arms_of(old)
+    assert arms_of({"strongest_fixed_label": 1, "squeezed_strongest_label": 0}) == FORCE_ARMS
+    assert arms_of({"strongest_fixed_label": 1}) == tuple(a for a in FORCE_ARMS if a != "squeezed_strongest")

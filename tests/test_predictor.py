@@ -141,3 +141,31 @@ def test_object_force_predictor_fits_a_datasets_known_rows_and_reads_id_and_comm
         SelectionConfig(baseline="object_force", checkpoint="x.ckpt", dataset=str(root))
     with pytest.raises(ValueError, match="baseline must be one of"):
         SelectionConfig(baseline="mass", dataset=str(root))
+
+
+def test_product_predictor_multiplies_its_factors_and_reads_all_their_inputs(tmp_path):
+    from types import SimpleNamespace
+
+    from lightning_module.predictor import ObjectForcePredictor, ProductPredictor
+    from maniskill_tactile.grasp_selection.config import SelectionConfig
+
+    root = make_fake_dataset(tmp_path / "ds", n_samples=40, n_unknown=0, side_size=(16, 16), tactile_size=(12, 10))
+    rule = ObjectForcePredictor.from_dataset(root)
+    ids = np.array(sorted(rule.rule.coef), dtype=object)
+    batch = {keys.OBJECT_ID: ids, keys.HOLD_FORCE: np.full(len(ids), 3.0, np.float32)}
+    looks = np.linspace(0.2, 0.9, len(ids)).astype(np.float32)  # a stub "learned" factor: one P per row
+    learned = SimpleNamespace(modalities=["vision"], dataset_keys={"vision": keys.SIDE_RGB}, predict=lambda b: looks)
+    prod = ProductPredictor([learned, rule])
+    p = prod.predict(batch)
+    np.testing.assert_allclose(p, looks * rule.predict(batch), rtol=1e-6)
+    assert p.dtype == np.float32 and (p <= np.minimum(looks, rule.predict(batch)) + 1e-7).all()
+    assert prod.modalities == ["vision"] and prod.dataset_keys == {"vision": keys.SIDE_RGB}
+    with pytest.raises(ValueError, match="at least two factors"):
+        ProductPredictor([rule])
+    # select_grasps' prior= multiplies a checkpoint by the rule fitted on dataset=: both are needed
+    SelectionConfig(prior="object_force", checkpoint="x.ckpt", dataset=str(root))
+    for bad in ({"dataset": str(root)}, {"checkpoint": "x.ckpt"}):
+        with pytest.raises(ValueError, match="give both"):
+            SelectionConfig(prior="object_force", **bad)
+    with pytest.raises(ValueError, match="prior must be one of"):
+        SelectionConfig(prior="mass", checkpoint="x.ckpt", dataset=str(root))

@@ -23,6 +23,7 @@ SPLITS = ("known", "unknown")
 CANDIDATE_SOURCES = ("perturb", "detector")
 PROTOCOLS = ("restore", "deployable")
 BASELINES = (None, "object_force")
+PRIORS = (None, "object_force")
 OBJECTIVES = ("likely", "gentle", "first_sure", "first_valid_gentle")
 
 
@@ -35,6 +36,10 @@ class SelectionConfig:
     baseline: str | None = None
     """CLI: instead of a checkpoint, "object_force": the per-object force rule fitted on `dataset`'s known rows
     (`lightning_module.baselines.ObjectForceRule`: P from the object id and the commanded hold force alone)."""
+    prior: str | None = None
+    """CLI: with a checkpoint, "object_force": its P(success) times the per-object force rule's, fitted on `dataset`
+    (`lightning_module.predictor.ProductPredictor`): a grasp must look like it holds *and* its commanded force must
+    be one this object holds at."""
     dataset: str | None = None
     """CLI: a dataset folder; objects, scales and known/unknown splits come from its index.csv."""
     objects: list[str] = field(default_factory=list)
@@ -121,6 +126,11 @@ class SelectionConfig:
         if self.baseline and (self.checkpoint is not None or not self.dataset):
             raise ValueError(f"SelectionConfig.baseline={self.baseline!r} is fitted on dataset= and replaces "
                              "checkpoint=: give a dataset and no checkpoint")
+        if self.prior not in PRIORS:
+            raise ValueError(f"SelectionConfig.prior must be one of {PRIORS}, got {self.prior!r}")
+        if self.prior and (self.checkpoint is None or not self.dataset):
+            raise ValueError(f"SelectionConfig.prior={self.prior!r} multiplies checkpoint='s P(success) and is fitted "
+                             "on dataset=: give both (baseline= is the rule alone)")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"SelectionConfig.objective must be one of {OBJECTIVES}, got {self.objective!r}")
         if self.objective in ("gentle", "first_valid_gentle") and not self.hold_forces:

@@ -25,6 +25,9 @@ K grasps give K x L candidates (grasp-major) for the price of K closes. The arms
 - *first choice*: the planner's first grasp at the episode's own hold force (the dataset's distribution), no probing;
 - *strongest fixed*: the planner's first grasp at the highest level, no probing -- the cheap alternative to
   asking a predictor which force holds;
+- *squeezed strongest*: the planner's first grasp where its squeeze test ends (the highest level), lifted as held
+  from that capture -- strongest fixed reached the way the probing robot reaches it (close at the lowest level,
+  squeeze up), so a force-lowering rule on the first grasp differs from it only in the force it chose;
 - *first valid*: the first grasp the touch rule keeps, lifted where its squeeze test ends (the highest level);
 - *predictor*: the run's objective over all K x L candidates -- "likely" (`choose`) or "gentle" (`choose_gentle`:
   the lowest force predicted to hold with P >= tau) -- grasped again at the chosen force and lifted.
@@ -82,13 +85,19 @@ from .rule import (
 log = logging.getLogger(__name__)
 
 ARMS = ("first_choice", "first_valid", "predictor")
-FORCE_ARMS = ("first_choice", "strongest_fixed", "first_valid", "predictor")  # the arms with hold_forces
+FORCE_ARMS = ("first_choice", "strongest_fixed", "squeezed_strongest", "first_valid", "predictor")  # with hold_forces
+ADDED_ARMS = ("squeezed_strongest",)  # absent from results written before it existed
 
 
 def arms_of(result_or_episode: Mapping) -> tuple[str, ...]:
-    """The arms a deployable result (or one of its episodes) has: FORCE_ARMS with hold_forces, else ARMS."""
-    has = "strongest_fixed_label" in result_or_episode or bool(result_or_episode.get("hold_forces"))
-    return FORCE_ARMS if has else ARMS
+    """The arms a deployable result (or one of its episodes) has: FORCE_ARMS with hold_forces, else ARMS (less
+    ADDED_ARMS an older result lacks)."""
+    x = result_or_episode
+    if not ("strongest_fixed_label" in x or x.get("hold_forces")):
+        return ARMS
+    have = ({a for a in ADDED_ARMS if f"{a}_label" in x} if "strongest_fixed_label" in x else
+            {a for a in ADDED_ARMS if any(f"{a}_success" in v for v in x.get("splits", {}).values())})
+    return tuple(a for a in FORCE_ARMS if a not in ADDED_ARMS or a in have)
 
 
 def _at(episode, force: float):
@@ -124,6 +133,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
     base.restore_episode_state(start)
     view = overhead_object_points(env)
     probs, touch_reasons, sensed, true_disturbed, captures, forces, hold = [], [], [], [], [], [], []
+    factors, factor_probs = getattr(predictor, "factor_probabilities", None), []
     for cand in cands:
         ex = execute_grasp(env, cand, _at(episode, levels[0]) if levels else episode, cmd, seeds=seeds)
         for li in range(n_lv):
@@ -133,7 +143,11 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
                 ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone(), hold_force=ex.hold_force.clone())))
             batch = episode_sample(env, seeds, ex, torch.zeros_like(ex.unstable))
             batch.pop(keys.LABEL)
-            probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
+            if factors is None:
+                probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
+            else:  # a product's factors, stored so that each alone can be replayed (`gentle_offline.py`)
+                factor_probs.append(np.asarray(factors(batch), dtype=np.float64).reshape(-1, len(seeds)))  # [F,B]
+                probs.append(factor_probs[-1].prod(0))
             forces.append(np.asarray(batch[keys.PAD_FORCE], dtype=np.float64).mean(1))
             hold.append(ex.hold_force.cpu().numpy().astype(np.float64))
             true_disturbed.append(ex.disturbed.cpu().numpy().copy())
@@ -160,6 +174,13 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
     # arm: the first touch-valid grasp, lifted from its own last capture (the predictor's sequence up to there)
     first_valid = first_valid_capture(reason, n_lv)  # the validity rule's, whatever skip_reasons lets be chosen
     labels["first_valid"] = _lift_captures(env, captures, first_valid, episode)
+    # with levels: the planner's first grasp lifted from each capture of its squeeze test, so a force rule on it
+    # (objective=first_valid_gentle, skip_reasons=[]) replays at any tau; its last level is an arm of its own,
+    # *squeezed strongest*: strongest fixed reached the way the probing robot reaches it
+    level_labels = np.stack([_lift_captures(env, captures, np.full(len(seeds), li), episode)
+                             for li in range(n_lv)], 1) if levels else None  # fmt: skip
+    if levels:
+        labels["squeezed_strongest"] = level_labels[:, -1]
 
     # arm: the predictor's choice -- lifted as held where the robot stopped probing there (first_sure), else
     # grasped again (at its force) after all probes and lifted
@@ -172,9 +193,13 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
                                        labels["predictor"])
     rows = np.arange(len(seeds))
     arm_force["first_valid"], arm_force["predictor"] = hold_force[rows, first_valid], hold_force[rows, chosen]
+    if levels:
+        arm_force["squeezed_strongest"] = hold_force[:, n_lv - 1]
     return {
         "seeds": [int(s) for s in seeds],
         "probability": prob,
+        "factor_probability": np.stack(factor_probs, 2).transpose(1, 0, 2) if factor_probs else None,  # [B,F,KL]
+        "first_grasp_level_labels": level_labels,
         "reason": reason,
         "sensed_disturbed": np.stack(sensed, 1),
         "true_disturbed": np.stack(true_disturbed, 1),
@@ -219,6 +244,9 @@ def _entries(r: dict, n: int) -> list[dict]:
         }  # fmt: skip
         if r["hold_force"] is not None:
             e["hold_force"] = [round(float(x), 4) for x in r["hold_force"][i]]
+            e["first_grasp_level_labels"] = [int(x) for x in r["first_grasp_level_labels"][i]]
+        if r["factor_probability"] is not None:
+            e["factor_probability"] = [[round(float(x), 6) for x in f] for f in r["factor_probability"][i]]
         out.append(e)
     return out
 

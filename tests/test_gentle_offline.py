@@ -1,0 +1,48 @@
+"""scripts/gentle_offline.py: the any-grasp force rule replayed on a deployable run's squeeze-test lifts."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "gentle_offline.py"
+spec = importlib.util.spec_from_file_location("gentle_offline", SCRIPT)
+go = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(go)
+
+LEVELS = [1.0, 2.0, 4.0]
+
+
+def _episode(level_labels, prob_grasp0, strongest, factor=None):
+    """One deployable episode of 2 grasps x 3 levels; grasp 1's probabilities are never used by the rule."""
+    prob = list(prob_grasp0) + [0.99, 0.99, 0.99]
+    e = {"probability": prob, "first_grasp_level_labels": level_labels, "strongest_fixed_label": strongest,
+         "hold_force": LEVELS * 2}
+    if factor is not None:
+        e["factor_probability"] = [list(factor) + [0.5] * 3, [1.0] * 6]
+    return e
+
+
+def test_replay_takes_the_first_level_the_rule_trusts_and_scores_it_against_strongest_fixed():
+    result = {"hold_forces": LEVELS, "factors": ["checkpoint", "object_force"], "splits": {"known": {"per_object": {
+        # a: trusted at 2 N where it holds from 2 N; b: trusted at 1 N where it only holds at 4 N (a loss)
+        "a": {"episodes_detail": [_episode([0, 1, 1], [0.3, 0.9, 0.95], 1, factor=[0.3, 0.3, 0.3])]},
+        "b": {"episodes_detail": [_episode([0, 0, 1], [0.85, 0.9, 0.95], 1, factor=[0.1, 0.2, 0.9])]},
+    }}}}  # fmt: skip
+    r = go.replay_deployable(result, taus=(0.8, 0.99))["known"]
+    assert r["episodes"] == 2 and r["strongest"] == 1.0 and r["squeezed"] == 1.0 and r["oracle"] == 1.0
+    assert r["gentlest"] == pytest.approx((2.0 + 4.0) / 2)
+    success, force, gain, lo, hi = r["rules"]["predictor"][0.8]
+    assert (success, force, gain) == (0.5, pytest.approx(1.5), -0.5) and lo <= gain <= hi
+    # tau above every probability: the strongest level, as the squeezed-strongest arm
+    assert r["rules"]["predictor"][0.99][:3] == (1.0, pytest.approx(4.0), 0.0)
+    # each factor alone: the checkpoint's trusts a only at its top level, b at 4 N; the other factor trusts all at 1 N
+    assert r["rules"]["checkpoint"][0.8][:2] == (1.0, pytest.approx(4.0))
+    assert r["rules"]["object_force"][0.8][:2] == (0.0, pytest.approx(1.0))
+
+
+def test_replay_names_a_run_without_squeeze_test_lifts():
+    result = {"hold_forces": LEVELS, "splits": {"known": {"per_object": {"a": {"episodes_detail": [
+        {"probability": [0.5] * 6, "strongest_fixed_label": 1, "hold_force": LEVELS * 2}]}}}}}
+    with pytest.raises(ValueError, match="first_grasp_level_labels"):
+        go.replay_deployable(result)
