@@ -128,8 +128,23 @@ def replay_deployable(result: dict, taus=TAUS) -> dict:
     return out
 
 
-def print_deployable(path: Path) -> None:
-    result = json.loads(path.read_text())
+def pooled(results: list[dict]) -> dict:
+    """One result whose objects hold the episodes of all `results` (runs on other seeds, the same levels): the
+    intervals then resample objects over every run's episodes."""
+    levels = {tuple(r.get("hold_forces") or ()) for r in results}
+    if len(levels) != 1:
+        raise ValueError(f"--pool: the runs have different hold_forces {sorted(levels)}")
+    out = json.loads(json.dumps(results[0]))
+    for r in results[1:]:
+        for split, v in r["splits"].items():
+            mine = out["splits"].setdefault(split, {"per_object": {}})["per_object"]
+            for o, d in v["per_object"].items():
+                mine.setdefault(o, {"episodes_detail": []})["episodes_detail"] += d["episodes_detail"]
+    return out
+
+
+def print_deployable(path, result: dict | None = None) -> None:
+    result = json.loads(Path(path).read_text()) if result is None else result
     print(f"{path}: objective={result.get('objective')} tau={result.get('tau')}, levels {result.get('hold_forces')} N")
     try:
         replayed = replay_deployable(result)
@@ -154,9 +169,16 @@ def main(argv=None) -> int:
     ap.add_argument("--any-grasp", action="store_true", help="the planner's first grasp, valid or not")
     ap.add_argument("--deployable", type=Path, action="append", default=[],
                     help="a deployable run's grasp_selection_deployable.json instead (repeatable; no --predictor)")
+    ap.add_argument("--pool", action="store_true", help="with several --deployable: one replay of all their episodes")
     args = ap.parse_args(argv)
     if args.deployable:
-        for path in args.deployable:
+        if args.pool:
+            try:
+                print_deployable(" + ".join(map(str, args.deployable)),
+                                 pooled([json.loads(p.read_text()) for p in args.deployable]))
+            except ValueError as e:
+                raise SystemExit(str(e)) from None
+        for path in [] if args.pool else args.deployable:
             print_deployable(path)
         return 0
     if args.candidates is None or not args.predictor:

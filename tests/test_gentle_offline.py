@@ -46,3 +46,15 @@ def test_replay_names_a_run_without_squeeze_test_lifts():
         {"probability": [0.5] * 6, "strongest_fixed_label": 1, "hold_force": LEVELS * 2}]}}}}}
     with pytest.raises(ValueError, match="first_grasp_level_labels"):
         go.replay_deployable(result)
+
+
+def test_pooled_runs_replay_as_one():
+    def run(labels):
+        return {"hold_forces": LEVELS, "splits": {"known": {"per_object": {
+            "a": {"episodes_detail": [_episode(labels, [0.9, 0.9, 0.9], 1)]}}}}}  # fmt: skip
+
+    both = go.pooled([run([1, 1, 1]), run([0, 1, 1])])
+    r = go.replay_deployable(both, taus=(0.8,))["known"]
+    assert r["episodes"] == 2 and r["rules"]["predictor"][0.8][:2] == (0.5, pytest.approx(1.0))
+    with pytest.raises(ValueError, match="different hold_forces"):
+        go.pooled([run([1, 1, 1]), {**run([1, 1, 1]), "hold_forces": [1.0, 8.0]}])
