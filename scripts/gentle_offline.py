@@ -172,14 +172,15 @@ def main(argv=None) -> int:
     ap.add_argument("--pool", action="store_true", help="with several --deployable: one replay of all their episodes")
     args = ap.parse_args(argv)
     if args.deployable:
-        if args.pool:
-            try:
-                print_deployable(" + ".join(map(str, args.deployable)),
-                                 pooled([json.loads(p.read_text()) for p in args.deployable]))
-            except ValueError as e:
-                raise SystemExit(str(e)) from None
-        for path in [] if args.pool else args.deployable:
-            print_deployable(path)
+        if not args.pool:
+            for path in args.deployable:
+                print_deployable(path)
+            return 0
+        try:
+            together = pooled([json.loads(p.read_text()) for p in args.deployable])
+        except ValueError as e:
+            raise SystemExit(str(e)) from None
+        print_deployable(" + ".join(map(str, args.deployable)), together)
         return 0
     if args.candidates is None or not args.predictor:
         ap.error("give a candidate dataset and --predictor, or --deployable JSON")

@@ -652,3 +652,26 @@ def test_arms_of_names_the_squeezed_arm_only_where_a_result_has_it():
     assert "squeezed_strongest" not in arms_of(old) and "strongest_fixed" in arms_of(old)
     assert arms_of({"strongest_fixed_label": 1, "squeezed_strongest_label": 0}) == FORCE_ARMS
     assert arms_of({"strongest_fixed_label": 1}) == tuple(a for a in FORCE_ARMS if a != "squeezed_strongest")
+
+
+def test_lift_captures_lifts_a_capture_several_arms_share_once(monkeypatch):
+    from types import SimpleNamespace
+
+    import torch
+
+    from maniskill_tactile.grasp_selection import deployable as dep
+
+    restored = []
+    env = SimpleNamespace(unwrapped=SimpleNamespace(restore_episode_state=restored.append))
+    ex = SimpleNamespace(hold_w=torch.zeros(2), unstable=torch.zeros(2, dtype=torch.bool))
+    monkeypatch.setattr(dep.dataclasses, "replace", lambda e, **kw: e)
+    # lifted from capture j, sub-scene 0 holds when j is even and sub-scene 1 always
+    monkeypatch.setattr(dep, "lift_and_label", lambda env, e, cfg: torch.tensor([restored[-1] % 2 == 0, True]))
+    captures = [(j, ex) for j in range(3)]
+    lifted: dict = {}
+    first = dep._lift_captures(env, captures, np.array([0, 1]), None, lifted)
+    again = dep._lift_captures(env, captures, np.array([1, -1]), None, lifted)
+    assert restored == [0, 1]  # capture 1 lifted once for both calls
+    assert first.tolist() == [True, True] and again.tolist() == [False, False]
+    assert dep._lift_captures(env, captures, np.array([1, 1]), None).tolist() == [False, True]  # no cache: lifted
+    assert restored == [0, 1, 1]

@@ -173,18 +173,19 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
 
     # arm: the first touch-valid grasp, lifted from its own last capture (the predictor's sequence up to there)
     first_valid = first_valid_capture(reason, n_lv)  # the validity rule's, whatever skip_reasons lets be chosen
-    labels["first_valid"] = _lift_captures(env, captures, first_valid, episode)
+    lifted: dict = {}  # capture -> its lift's labels: first valid, the level lifts and a held pick share captures
+    labels["first_valid"] = _lift_captures(env, captures, first_valid, episode, lifted)
     # with levels: the planner's first grasp lifted from each capture of its squeeze test, so a force rule on it
     # (objective=first_valid_gentle, skip_reasons=[]) replays at any tau; its last level is an arm of its own,
     # *squeezed strongest*: strongest fixed reached the way the probing robot reaches it
-    level_labels = np.stack([_lift_captures(env, captures, np.full(len(seeds), li), episode)
+    level_labels = np.stack([_lift_captures(env, captures, np.full(len(seeds), li), episode, lifted)
                              for li in range(n_lv)], 1) if levels else None  # fmt: skip
     if levels:
         labels["squeezed_strongest"] = level_labels[:, -1]
 
     # arm: the predictor's choice -- lifted as held where the robot stopped probing there (first_sure), else
     # grasped again (at its force) after all probes and lifted
-    labels["predictor"] = _lift_captures(env, captures, np.where(held, chosen, -1), episode)
+    labels["predictor"] = _lift_captures(env, captures, np.where(held, chosen, -1), episode, lifted)
     for j in np.unique(chosen[~held]):
         base.restore_episode_state(end)
         cand_cfg = _at(episode, levels[j % n_lv]) if levels else episode
@@ -213,16 +214,20 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
     }
 
 
-def _lift_captures(env, captures: list, index: np.ndarray, episode) -> np.ndarray:
+def _lift_captures(env, captures: list, index: np.ndarray, episode, lifted: dict | None = None) -> np.ndarray:
     """[B] bool lift labels of sub-scene i lifted from capture ``index[i]`` (its saved state and execution, as
-    held there: the probe sequence up to it is the same physics); False where index is -1."""
+    held there: the probe sequence up to it is the same physics); False where index is -1. `lifted` (capture ->
+    [B] labels, filled here) keeps each capture's lift, so a capture several arms share is lifted once."""
     base = env.unwrapped
+    lifted = {} if lifted is None else lifted
     out = np.zeros(len(index), dtype=bool)
     for j in np.unique(index[index >= 0]):
-        snap, ex = captures[j]
-        base.restore_episode_state(snap)
-        ex = dataclasses.replace(ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone())  # lift a copy
-        out = np.where(index == j, lift_and_label(env, ex, episode).cpu().numpy(), out)
+        if j not in lifted:
+            snap, ex = captures[j]
+            base.restore_episode_state(snap)
+            ex = dataclasses.replace(ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone())  # lift a copy
+            lifted[j] = lift_and_label(env, ex, episode).cpu().numpy()
+        out = np.where(index == j, lifted[j], out)
     return out
 
 
