@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import rankdata
 
+from maniskill_tactile import keys
+
 TrainCounts = Mapping[str, Sequence[int]]
 
 
@@ -113,38 +115,60 @@ class ObjectForceRule:
     """P(success) = sigmoid(a + b ln F) of the commanded hold force F (N), one (a, b) per training object, fitted on
     its rows; an object without rows gets the fit of all rows pooled (as the per-object majority falls back to the
     overall one). It is what knowing the object gives a force choice: the cheapest rival of a learned predictor
-    asked "does this grasp hold at 2 N?" (grasp selection's ``hold_forces``)."""
+    asked "does this grasp hold at 2 N?" (grasp selection's ``hold_forces``).
+
+    With ``lever`` the logit also has a term c * L of the grasp's lever (`keys.GRASP_LEVER`, m: how far the
+    object's visible centroid lies from the closing axis), c shared by the known objects (fitted jointly with their
+    (a, b)) and refitted for the pooled fallback: within one object, a grasp far from the centre needs more force."""
 
     coef: Mapping[str, tuple[float, float]]
     pooled: tuple[float, float]
+    lever: tuple[float, float] | None = None  # c per metre: (known objects, pooled fallback); None = no lever term
 
-    def probability(self, object_id, force) -> np.ndarray:
+    def probability(self, object_id, force, lever=None) -> np.ndarray:
         f = np.asarray(force, dtype=np.float64).reshape(-1)
         ids = np.asarray(object_id).reshape(-1)
         if len(ids) != len(f) or not (f > 0).all():
             raise ValueError(f"ObjectForceRule: one force > 0 N per object id, got {len(f)} forces for {len(ids)} ids")
         names = [o.decode() if isinstance(o, bytes) else str(o) for o in ids]  # HDF5 strings read back as bytes
         ab = np.array([self.coef.get(o, self.pooled) for o in names], dtype=np.float64).reshape(-1, 2)
-        return 1.0 / (1.0 + np.exp(-(ab[:, 0] + ab[:, 1] * np.log(f))))
+        logit = ab[:, 0] + ab[:, 1] * np.log(f)
+        if self.lever is not None:
+            lv = None if lever is None else np.asarray(lever, dtype=np.float64).reshape(-1)
+            if lv is None or len(lv) != len(f) or not np.isfinite(lv).all():
+                raise ValueError(f"ObjectForceRule with a lever term needs one finite {keys.GRASP_LEVER!r} (m) per "
+                                 f"row, got {None if lv is None else lv.tolist()}")
+            known = np.array([o in self.coef for o in names])
+            logit = logit + np.where(known, self.lever[0], self.lever[1]) * lv
+        return 1.0 / (1.0 + np.exp(-logit))
 
 
-def _fit_logistic(x: np.ndarray, y: np.ndarray, ridge: float) -> tuple[float, float]:
-    """(a, b) of a ridge-penalised logistic regression of y on x (Newton's method; the ridge keeps an object whose
-    rows all share one label finite)."""
-    design = np.stack([np.ones_like(x), x], 1)
-    w = np.zeros(2)
+def _fit_design(design: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
+    """Weights of a ridge-penalised logistic regression of y on the columns of ``design`` (Newton's method; the
+    ridge keeps an object whose rows all share one label finite)."""
+    w = np.zeros(design.shape[1])
     for _ in range(100):
         p = 1.0 / (1.0 + np.exp(-design @ w))
-        hess = design.T @ (design * (p * (1 - p))[:, None]) + ridge * np.eye(2)
+        hess = design.T @ (design * (p * (1 - p))[:, None]) + ridge * np.eye(len(w))
         step = np.linalg.solve(hess, design.T @ (p - y) + ridge * w)
         w -= step
         if np.abs(step).max() < 1e-10:
             break
-    return float(w[0]), float(w[1])
+    return w
 
 
-def fit_object_force_rule(object_id, force, label, ridge: float = 0.1) -> ObjectForceRule:
-    """`ObjectForceRule` from training rows: object ids, commanded hold forces (N, > 0) and 0/1 labels."""
+def _fit_logistic(x: np.ndarray, y: np.ndarray, ridge: float) -> tuple[float, float]:
+    """(a, b) of a ridge-penalised logistic regression of y on x."""
+    a, b = _fit_design(np.stack([np.ones_like(x), x], 1), y, ridge)
+    return float(a), float(b)
+
+
+LEVER_UNIT = 0.01  # m: the lever enters the fit in cm, so the ridge weighs its coefficient like the others
+
+
+def fit_object_force_rule(object_id, force, label, ridge: float = 0.1, lever=None) -> ObjectForceRule:
+    """`ObjectForceRule` from training rows: object ids, commanded hold forces (N, > 0) and 0/1 labels; with
+    ``lever`` (m, one finite value per row: `keys.GRASP_LEVER`) the rule with a lever term."""
     ids, f, y = (np.asarray(a).reshape(-1) for a in (object_id, force, label))
     if not len(ids) or not len(ids) == len(f) == len(y):
         raise ValueError(f"fit_object_force_rule: object_id, force and label need one entry per row, got "
@@ -152,8 +176,24 @@ def fit_object_force_rule(object_id, force, label, ridge: float = 0.1) -> Object
     if not (f > 0).all():
         raise ValueError("fit_object_force_rule: every commanded hold force must be > 0 N (the rule reads ln F)")
     x, y = np.log(f.astype(np.float64)), y.astype(np.float64)
-    coef = {str(o): _fit_logistic(x[ids == o], y[ids == o], ridge) for o in np.unique(ids)}
-    return ObjectForceRule(coef=coef, pooled=_fit_logistic(x, y, ridge))
+    if lever is None:
+        coef = {str(o): _fit_logistic(x[ids == o], y[ids == o], ridge) for o in np.unique(ids)}
+        return ObjectForceRule(coef=coef, pooled=_fit_logistic(x, y, ridge))
+    lv = np.asarray(lever, dtype=np.float64).reshape(-1)
+    if len(lv) != len(y) or not np.isfinite(lv).all():
+        raise ValueError(f"fit_object_force_rule: lever needs one finite value (m) per row, got {len(lv)} values "
+                         f"for {len(y)} rows, {int((~np.isfinite(lv)).sum())} not finite")
+    objs = np.unique(ids)
+    design = np.zeros((len(y), 2 * len(objs) + 1))  # one (a, b) per object, one shared lever coefficient
+    for i, o in enumerate(objs):
+        rows = ids == o
+        design[rows, 2 * i], design[rows, 2 * i + 1] = 1.0, x[rows]
+    design[:, -1] = lv / LEVER_UNIT
+    w = _fit_design(design, y, ridge)
+    coef = {str(o): (float(w[2 * i]), float(w[2 * i + 1])) for i, o in enumerate(objs)}
+    pa, pb, pc = _fit_design(np.stack([np.ones_like(x), x, lv / LEVER_UNIT], 1), y, ridge)
+    return ObjectForceRule(coef=coef, pooled=(float(pa), float(pb)),
+                           lever=(float(w[-1]) / LEVER_UNIT, float(pc) / LEVER_UNIT))
 
 
 def auroc(prob, label) -> float | None:

@@ -75,6 +75,7 @@ def _write_shard(path: Path, rows: list[dict], meta: pd.DataFrame) -> None:
         keys.HOLD_FORCE: meta["hold_force"].to_numpy(np.float32),
         keys.GRIPPER_WIDTH: meta["gripper_width"].to_numpy(np.float32),
         keys.GRASP: np.asarray(meta["grasp"].tolist(), np.float32),
+        keys.GRASP_LEVER: meta["grasp_lever"].to_numpy(np.float32),
         keys.OBJECT_POSE: np.asarray(meta["object_pose"].tolist(), np.float32),
         keys.OBJECT_ID: np.asarray(meta["object_id"].tolist(), dtype=object),
         keys.MESH_SOURCE: np.asarray(["proxy"] * n, dtype=object),
@@ -124,6 +125,9 @@ def make_fake_dataset(
     meta["gripper_width"] = rng.uniform(0.02, 0.07, len(meta)).astype(np.float32)
     meta["grasp"] = [[*rng.uniform(-0.1, 0.1, 2), 0.03, rng.uniform(-np.pi, np.pi), 0.05, 1.0] for _ in objs]
     meta["object_pose"] = [[*rng.uniform(-0.1, 0.1, 2), 0.03, 1.0, 0.0, 0.0, 0.0] for _ in objs]
+    # the object's distance from the closing axis (`Grasp.lever`), with the pose standing in for its visible centroid
+    meta["grasp_lever"] = [abs((o[0] - g[0]) * np.sin(g[3]) - (o[1] - g[1]) * np.cos(g[3]))
+                           for g, o in zip(meta["grasp"], meta["object_pose"], strict=True)]
     meta = meta.sample(frac=1.0, random_state=seed).reset_index(drop=True)  # interleave objects across shards
     index_rows = []
     for start in range(0, len(meta), rows_per_shard):

@@ -192,7 +192,9 @@ class EnsemblePredictor:
 class ObjectForcePredictor:
     """`baselines.ObjectForceRule` behind the predictor interface: P(success) from each candidate's object id and
     commanded hold force (keys.OBJECT_ID, keys.HOLD_FORCE), no image -- what knowing the object gives grasp
-    selection's force choice. Fitted on a dataset's known rows (`from_dataset`); unknown objects get the pooled fit."""
+    selection's force choice. Fitted on a dataset's known rows (`from_dataset`); unknown objects get the pooled fit.
+    ``from_dataset(root, lever=True)`` adds the grasp's lever (keys.GRASP_LEVER, from the planner's overhead image)
+    to the rule, which then reads it from each batch too."""
 
     modalities: list[str] = []
 
@@ -200,7 +202,7 @@ class ObjectForcePredictor:
         self.rule = rule
 
     @classmethod
-    def from_dataset(cls, root: str | Path) -> ObjectForcePredictor:
+    def from_dataset(cls, root: str | Path, lever: bool = False) -> ObjectForcePredictor:
         from maniskill_tactile.dataset.index import read_index
         from maniskill_tactile.dataset.shards import ShardReader
 
@@ -210,22 +212,36 @@ class ObjectForcePredictor:
         known = index[index["split"] == "known"]
         if known.empty:
             raise ValueError(f"ObjectForcePredictor: {root} has no known rows to fit on")
+        names = [keys.HOLD_FORCE, keys.GRASP_LEVER] if lever else [keys.HOLD_FORCE]
         reader = ShardReader(root)
         try:
-            force = [float(reader.read(r.shard, r.row, [keys.HOLD_FORCE])[0]) for r in known.itertuples()]
+            rows = [[float(v) for v in reader.read(r.shard, r.row, names)] for r in known.itertuples()]
         except KeyError as e:
-            raise ValueError(f"ObjectForcePredictor: {root} has no per-attempt {keys.HOLD_FORCE!r} (collected with "
-                             f"a fixed hold?); the rule needs the commanded force of every row ({e})") from None
+            what = ("the rule needs the commanded force of every row" if not lever else
+                    f"lever=True also needs {keys.GRASP_LEVER!r}, which datasets collected before it existed lack "
+                    "(collect again)")  # fmt: skip
+            raise ValueError(f"ObjectForcePredictor: {root} lacks a per-attempt key ({e}); {what}") from None
         finally:
             reader.close()
-        return cls(fit_object_force_rule(known["object_id"].to_numpy(), force, known["label"].to_numpy()))
+        cols = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(names))
+        if lever and not np.isfinite(cols[:, 1]).all():
+            bad = known["shard"].to_numpy()[~np.isfinite(cols[:, 1])]
+            raise ValueError(f"ObjectForcePredictor: {root}: {len(bad)} known rows have no {keys.GRASP_LEVER!r} "
+                             f"(NaN: planned without an overhead image), e.g. in {bad[0]}")
+        return cls(fit_object_force_rule(known["object_id"].to_numpy(), cols[:, 0], known["label"].to_numpy(),
+                                         lever=cols[:, 1] if lever else None))
+
+    @property
+    def needs(self) -> tuple[str, ...]:
+        return (keys.OBJECT_ID, keys.HOLD_FORCE) + ((keys.GRASP_LEVER,) if self.rule.lever is not None else ())
 
     def predict(self, batch: dict) -> np.ndarray:
         """Success probabilities, float32 [B]."""
-        for k in (keys.OBJECT_ID, keys.HOLD_FORCE):
+        for k in self.needs:
             if k not in batch:
                 raise KeyError(f"ObjectForcePredictor needs {k!r} in the batch, got {sorted(batch)}")
-        return self.rule.probability(batch[keys.OBJECT_ID], batch[keys.HOLD_FORCE]).astype(np.float32)
+        lever = batch[keys.GRASP_LEVER] if self.rule.lever is not None else None
+        return self.rule.probability(batch[keys.OBJECT_ID], batch[keys.HOLD_FORCE], lever).astype(np.float32)
 
 
 class ProductPredictor:

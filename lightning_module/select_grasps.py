@@ -58,7 +58,7 @@ def load_predictor(checkpoint: Any, device: str | None = None):
 def run(cfg: SelectionConfig) -> dict:
     if cfg.checkpoint is None and not cfg.baseline:
         raise ValueError("select_grasps: checkpoint= is required (a checkpoints/model.ckpt, or a list of them), "
-                         "or baseline=object_force")
+                         "or baseline=object_force (or object_lever)")
     if cfg.torch_threads:
         torch.set_num_threads(int(cfg.torch_threads))
     if cfg.dataset:
@@ -77,9 +77,13 @@ def run(cfg: SelectionConfig) -> dict:
     if cfg.dataset and not cfg.episode:
         cfg.episode = dataset_episode(cfg.dataset)
     recorder = CandidateRecorder(cfg.record) if cfg.record else None
-    predictor = ObjectForcePredictor.from_dataset(cfg.dataset) if cfg.baseline else load_predictor(cfg.checkpoint, cfg.device)
+    if cfg.baseline:
+        predictor = ObjectForcePredictor.from_dataset(cfg.dataset, lever=cfg.baseline == "object_lever")
+    else:
+        predictor = load_predictor(cfg.checkpoint, cfg.device)
     if cfg.prior:  # the checkpoint's P times the per-object force rule's
-        predictor = ProductPredictor([predictor, ObjectForcePredictor.from_dataset(cfg.dataset)])
+        rule = ObjectForcePredictor.from_dataset(cfg.dataset, lever=cfg.prior == "object_lever")
+        predictor = ProductPredictor([predictor, rule])
     env_kwargs = OmegaConf.to_container(OmegaConf.create(cfg.env)) if cfg.env else {}
 
     def env_for(object_id: str):

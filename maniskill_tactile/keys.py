@@ -30,6 +30,10 @@ PAD_FORCE = "pad_force"  # [N,2] float32 newtons (left, right)
 HOLD_FORCE = "hold_force"  # [N] float32 newtons: the commanded hold force (EpisodeConfig; the `hold` modality reads it)
 GRIPPER_WIDTH = "gripper_width"  # [N] float32 metres between the pads at capture
 GRASP = "grasp"  # [N,6] float32: x, y, z (m, world), yaw (rad), width (m), quality
+# [N] float32 metres: the horizontal distance from the object's visible centroid in the overhead depth image the
+# grasp was planned on to the grasp's closing axis (`Grasp.lever`); NaN where the planner's image was not kept.
+# Known before the close, no simulator pose; shards written before it existed lack it
+GRASP_LEVER = "grasp_lever"
 OBJECT_POSE = "object_pose"  # [N,7] float32: xyz + quaternion wxyz (world), at capture
 OBJECT_ID = "object_id"  # [N] utf-8 string, catalog id ("005_tomato_soup_can")
 MESH_SOURCE = "mesh_source"  # [N] utf-8 string: "maniskill" | "ycb_folder" | "proxy"

@@ -42,7 +42,8 @@ TAUS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
 
 def load(spec: str, loaded: dict | None = None):
     """NAME=PATH -> (name, predictor): PATH a folder of runs (every */checkpoints/model.ckpt, ensembled); for
-    the name object_force, the dataset the per-object force rule is fitted on; or A*B, the product of the
+    the name object_force (object_lever: with the grasp-lever term), the dataset the per-object force rule is
+    fitted on; or A*B, the product of the
     predictors named A and B earlier (`ProductPredictor`, select_grasps' prior=object_force)."""
     name, _, path = spec.partition("=")
     if not path:
@@ -54,8 +55,8 @@ def load(spec: str, loaded: dict | None = None):
         if missing:
             raise SystemExit(f"--predictor {spec}: {missing} not named by an earlier --predictor (have {sorted(loaded)})")
         return name, ProductPredictor([loaded[p] for p in parts])
-    if name == "object_force":
-        return name, ObjectForcePredictor.from_dataset(path)
+    if name in ("object_force", "object_lever"):
+        return name, ObjectForcePredictor.from_dataset(path, lever=name == "object_lever")
     ckpts = sorted(Path(path).glob("*/checkpoints/model.ckpt"))
     if not ckpts:
         raise SystemExit(f"--predictor {spec}: no */checkpoints/model.ckpt under {path}")
@@ -88,12 +89,26 @@ def episodes(root: Path, predictors: dict, levels: int):
             index["label"].to_numpy().reshape(shape).astype(bool), batch[keys.HOLD_FORCE].reshape(shape))  # fmt: skip
 
 
-def replay_deployable(result: dict, taus=TAUS) -> dict:
+def rule_probability(rule, object_id: str, episode: dict) -> np.ndarray:
+    """A force rule's (`ObjectForcePredictor`) P for each of a deployable episode's captures, from what the run
+    stored of them: the object, the commanded hold force and, for the lever term, ``grasp_lever``."""
+    n = len(episode["hold_force"])
+    batch = {keys.OBJECT_ID: np.array([object_id] * n, dtype=object), keys.HOLD_FORCE: np.array(episode["hold_force"])}
+    if rule.rule.lever is not None:
+        if "grasp_lever" not in episode:
+            raise ValueError("the run stored no grasp_lever per capture (written before it existed): an "
+                             "object_lever rule cannot be replayed on it")
+        batch[keys.GRASP_LEVER] = np.array(episode["grasp_lever"], dtype=np.float64)
+    return np.asarray(rule.predict(batch), dtype=np.float64)
+
+
+def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dict:
     """{split: {"episodes", "strongest", "squeezed", "oracle", "gentlest", "rules": {name: {tau: (success, mean
     force, gain vs strongest fixed, low, high)}}}}: the any-grasp force rule replayed at each tau on a deployable
     run's episodes. Their first grasp was lifted from every capture of its squeeze test (``first_grasp_level_labels``),
-    so the rule's outcome at any tau is known; the run's predictor is replayed, and, for a ``prior=`` run, each
-    factor alone (``factor_probability``). Gains carry the object-resampled 95 % interval."""
+    so the rule's outcome at any tau is known; the run's predictor is replayed, for a ``prior=`` run each factor
+    alone (``factor_probability``), and each of `rules` ({name: `ObjectForcePredictor`}, scored here from the
+    stored object, forces and levers). Gains carry the object-resampled 95 % interval."""
     n_lv = len(result.get("hold_forces") or [])
     out = {}
     for split, v in result["splits"].items():
@@ -105,26 +120,29 @@ def replay_deployable(result: dict, taus=TAUS) -> dict:
         lab = np.array([e["first_grasp_level_labels"] for e in flat], dtype=bool)
         force = np.array([e["hold_force"][:n_lv] for e in flat])
         holds = lab.any(1)
-        named = {"predictor": lambda e: np.array(e["probability"])}
+        named = {"predictor": lambda o, e: np.array(e["probability"])}
         for f, name in enumerate(result.get("factors") or []):
-            named[name] = lambda e, f=f: np.array(e["factor_probability"][f])
-        rules = {}
+            named[name] = lambda o, e, f=f: np.array(e["factor_probability"][f])
+        for name, rule in (rules or {}).items():  # a run's own factor of that name keeps its name
+            named[f"{name} (refit)" if name in named else name] = lambda o, e, rule=rule: rule_probability(rule, o, e)
+        replayed = {}
         for name, prob_of in named.items():
-            rules[name] = {}
+            replayed[name] = {}
+            probs = {o: np.stack([prob_of(o, e) for e in es]) for o, es in eps.items()}
             for tau in taus:
                 diff, got, frc = {}, [], []
                 for o, es in eps.items():
-                    p = np.stack([prob_of(e) for e in es])
+                    p = probs[o]
                     chosen, _ = choose_first_valid_gentle(p, np.ones(p.shape, dtype=bool), tau, n_lv)
                     ok = np.array([e["first_grasp_level_labels"][c] for e, c in zip(es, chosen, strict=True)], dtype=float)
                     diff[o] = ok - np.array([e["strongest_fixed_label"] for e in es])
                     got += list(ok)
                     frc += [e["hold_force"][c] for e, c in zip(es, chosen, strict=True)]
-                rules[name][tau] = (float(np.mean(got)), float(np.mean(frc)), *object_bootstrap(diff))
+                replayed[name][tau] = (float(np.mean(got)), float(np.mean(frc)), *object_bootstrap(diff))
         out[split] = {"episodes": len(flat), "strongest": float(np.mean([e["strongest_fixed_label"] for e in flat])),
                       "squeezed": float(lab[:, -1].mean()), "oracle": float(holds.mean()),
                       "gentlest": float(force[holds, lab[holds].argmax(1)].mean()) if holds.any() else float("nan"),
-                      "rules": rules}  # fmt: skip
+                      "rules": replayed}  # fmt: skip
     return out
 
 
@@ -143,11 +161,11 @@ def pooled(results: list[dict]) -> dict:
     return out
 
 
-def print_deployable(path, result: dict | None = None) -> None:
+def print_deployable(path, result: dict | None = None, rules: dict | None = None) -> None:
     result = json.loads(Path(path).read_text()) if result is None else result
     print(f"{path}: objective={result.get('objective')} tau={result.get('tau')}, levels {result.get('hold_forces')} N")
     try:
-        replayed = replay_deployable(result)
+        replayed = replay_deployable(result, rules=rules)
     except ValueError as e:
         raise SystemExit(f"{path}: {e}") from None
     for split, r in replayed.items():
@@ -170,17 +188,28 @@ def main(argv=None) -> int:
     ap.add_argument("--deployable", type=Path, action="append", default=[],
                     help="a deployable run's grasp_selection_deployable.json instead (repeatable; no --predictor)")
     ap.add_argument("--pool", action="store_true", help="with several --deployable: one replay of all their episodes")
+    ap.add_argument("--rule", action="append", default=[],
+                    help="with --deployable: object_force=DATA or object_lever=DATA, a force rule fitted on DATA and "
+                         "replayed from each capture's stored object, force and lever (repeatable)")
     args = ap.parse_args(argv)
+    if args.rule and not args.deployable:
+        ap.error("--rule replays on --deployable runs; on a candidate recording use --predictor")
     if args.deployable:
+        rules = {}
+        for spec in args.rule:
+            name, path = spec.partition("=")[::2]
+            if name not in ("object_force", "object_lever") or not path:
+                ap.error(f"--rule expects object_force=DATA or object_lever=DATA, got {spec!r}")
+            rules[name] = load(spec)[1]
         if not args.pool:
             for path in args.deployable:
-                print_deployable(path)
+                print_deployable(path, rules=rules)
             return 0
         try:
             together = pooled([json.loads(p.read_text()) for p in args.deployable])
         except ValueError as e:
             raise SystemExit(str(e)) from None
-        print_deployable(" + ".join(map(str, args.deployable)), together)
+        print_deployable(" + ".join(map(str, args.deployable)), together, rules=rules)
         return 0
     if args.candidates is None or not args.predictor:
         ap.error("give a candidate dataset and --predictor, or --deployable JSON")

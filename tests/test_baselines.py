@@ -136,6 +136,28 @@ def test_object_force_rule_places_each_objects_threshold_and_pools_for_the_rest(
     assert p[3] < pooled < p[2]
 
 
+def test_object_force_rule_with_a_lever_term_asks_more_force_of_a_grasp_far_from_the_centre():
+    # one object that holds where F > 2 N * (1 + lever / 1 cm): a grasp 1 cm off the centre needs twice the force
+    rng = np.random.default_rng(1)
+    f = np.exp(rng.uniform(0.0, np.log(20.0), 800))
+    lever = rng.uniform(0.0, 0.02, 800)
+    obj = np.array(["a", "b"] * 400)
+    label = (f > 2.0 * (1 + lever / 0.01)).astype(int)
+    rule = bl.fit_object_force_rule(obj, f, label, lever=lever)
+    assert rule.lever[0] < 0 and rule.lever[1] < 0
+    near, far = rule.probability(["a", "a"], [3.0, 3.0], lever=[0.0, 0.015])
+    assert near > 0.8 and far < 0.2  # 3 N holds at the centre (needs 2 N), not 1.5 cm off it (needs 5 N)
+    # where the lever carries no information, the plain rule's threshold stays and c is ~0
+    blind = bl.fit_object_force_rule(obj, f, (f > 2.0).astype(int), lever=lever)
+    assert abs(blind.lever[0]) * 0.01 < 0.5
+    plain = bl.fit_object_force_rule(obj, f, label)
+    assert plain.lever is None and plain.probability(["a"], [3.0]).shape == (1,)
+    with pytest.raises(ValueError, match="one finite value"):
+        bl.fit_object_force_rule(obj, f, label, lever=np.where(lever > 0.01, np.nan, lever))
+    with pytest.raises(ValueError, match="grasp_lever"):
+        rule.probability(["a"], [3.0])  # the rule with a lever term needs one per row
+
+
 def test_object_force_rule_refuses_bad_rows():
     with pytest.raises(ValueError, match="> 0 N"):
         bl.fit_object_force_rule(["a", "a"], [1.0, 0.0], [0, 1])

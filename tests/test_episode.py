@@ -63,6 +63,7 @@ def test_sample_has_every_dataset_key(light):
         keys.HOLD_FORCE,
         keys.GRIPPER_WIDTH,
         keys.GRASP,
+        keys.GRASP_LEVER,
         keys.OBJECT_POSE,
         keys.OBJECT_ID,
         keys.MESH_SOURCE,
@@ -75,6 +76,8 @@ def test_sample_has_every_dataset_key(light):
     assert all(len(v) == 1 for v in r.sample.values())
     assert r.sample[keys.SIDE_RGB].dtype == np.uint8 and r.sample[keys.SIDE_DEPTH].dtype == np.float32
     assert r.sample[keys.GRASP].shape == (1, 6) and r.sample[keys.OBJECT_POSE].shape == (1, 7)
+    # the planner aims at the box's middle: its visible centroid lies (almost) on the closing axis
+    assert 0.0 <= r.sample[keys.GRASP_LEVER][0] < 0.003
 
 
 def test_seeded_episodes_are_reproducible(light):

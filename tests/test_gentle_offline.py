@@ -58,3 +58,28 @@ def test_pooled_runs_replay_as_one():
     assert r["episodes"] == 2 and r["rules"]["predictor"][0.8][:2] == (0.5, pytest.approx(1.0))
     with pytest.raises(ValueError, match="different hold_forces"):
         go.pooled([run([1, 1, 1]), {**run([1, 1, 1]), "hold_forces": [1.0, 8.0]}])
+
+
+def test_a_force_rule_replays_from_the_stored_object_forces_and_levers():
+    from lightning_module.baselines import ObjectForceRule
+    from lightning_module.predictor import ObjectForcePredictor
+
+    # one object; P = sigmoid(-1 + 4 ln F - 400 * lever): at lever 0 trusted (tau 0.8) from 2 N, at 1 cm not below
+    # the top level; the far grasp only holds at the top level, so only the rule that reads the lever keeps it
+    coef = {"a": (-1.0, 4.0)}
+    lever_rule = ObjectForcePredictor(ObjectForceRule(coef=coef, pooled=(0.0, 0.0), lever=(-400.0, 0.0)))
+    plain_rule = ObjectForcePredictor(ObjectForceRule(coef=coef, pooled=(0.0, 0.0)))
+    near = {**_episode([0, 1, 1], [0.0] * 3, 1), "grasp_lever": [0.0] * 6}
+    far = {**_episode([0, 0, 1], [0.0] * 3, 1), "grasp_lever": [0.01] * 6}
+    result = {"hold_forces": LEVELS, "splits": {"known": {"per_object": {"a": {"episodes_detail": [near, far]}}}}}
+    r = go.replay_deployable(result, taus=(0.8,), rules={"object_lever": lever_rule, "object_force": plain_rule})
+    rules = r["known"]["rules"]
+    assert rules["object_lever"][0.8][:3] == (1.0, pytest.approx(3.0), 0.0)  # 2 N and 4 N, both held
+    assert rules["object_force"][0.8][:3] == (0.5, pytest.approx(2.0), -0.5)  # 2 N for both: the far one drops
+    assert rules["predictor"][0.8][:2] == (1.0, pytest.approx(4.0))  # the run's P 0: the top level
+    old = {"hold_forces": LEVELS, "splits": {"known": {"per_object": {"a": {"episodes_detail": [
+        _episode([0, 1, 1], [0.0] * 3, 1)]}}}}}  # fmt: skip
+    with pytest.raises(ValueError, match="grasp_lever"):
+        go.replay_deployable(old, taus=(0.8,), rules={"object_lever": lever_rule})
+    assert go.replay_deployable(old, taus=(0.8,), rules={"object_force": plain_rule})["known"]["rules"][
+        "object_force"][0.8][:2] == (1.0, pytest.approx(2.0))  # the plain rule replays on runs without levers

@@ -615,6 +615,8 @@ def test_deployable_force_levels_squeeze_each_grasp_and_lift_the_gentlest(light)
     assert r["first_grasp_level_labels"].shape == (1, 2) and r["first_grasp_level_labels"].all()
     assert r["labels"]["squeezed_strongest"].tolist() == r["first_grasp_level_labels"][:, -1].tolist()
     assert r["factor_probability"] is None
+    lever = r["grasp_lever"].reshape(2, 2)  # per capture: the levels of one grasp share it
+    assert np.isfinite(lever).all() and (lever[:, 0] == lever[:, 1]).all() and (lever < 0.03).all()
     assert all(bool(r["labels"][a][0]) for a in FORCE_ARMS), r["labels"]  # 0.1 kg holds at 1 N (test_episode)
     # the sequential robot: with tau 0 it stops at the first valid probe (that grasp at 1 N) and lifts it as held
     # (asked through a product of two predictors: each factor's probabilities are stored, their product chooses)

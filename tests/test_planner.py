@@ -281,3 +281,27 @@ def test_apply_clear_redraws_only_the_landings():
     # redraws=0: the first draw, landing or not
     none, d0 = GraspPerturbation(position_std=0.01, yaw_std=0.25, seed=3, redraws=0).apply_clear(g, seeds, pts, open_w)
     assert torch.equal(none.center, once.center) and (d0 == 0).all()
+
+
+def test_grasp_lever_is_the_centroids_distance_from_the_closing_axis_and_survives_perturbation():
+    # closing along x (yaw 0) through the origin: a centroid 2 cm along the axis has no lever, 2 cm across it 2 cm
+    centre = torch.zeros(4, 3)
+    yaw = torch.tensor([0.0, 0.0, math.pi / 2, math.pi / 4])
+    xy = torch.tensor([[0.02, 0.0], [0.0, 0.02], [0.0, 0.02], [0.01, 0.01]])
+    g = Grasp(centre, yaw, torch.full((4,), 0.03), torch.full((4,), 0.05), torch.ones(4), object_xy=xy)
+    torch.testing.assert_close(g.lever(), torch.tensor([0.0, 0.02, 0.0, 0.0]))
+    assert Grasp(centre, yaw, g.height, g.width, g.quality).lever() is None
+    moved = GraspPerturbation(seed=3).apply(g, [1, 2, 3, 4])
+    torch.testing.assert_close(moved.object_xy, xy)  # the noise moves the grasp, not the object it was planned on
+    assert not torch.allclose(moved.lever(), g.lever())
+    cleared, _ = GraspPerturbation(seed=3).apply_clear(g, [1, 2, 3, 4], torch.full((4, 1, 3), float("nan")),
+                                                        torch.full((4,), 0.06))  # fmt: skip
+    torch.testing.assert_close(cleared.object_xy, xy)
+
+
+def test_visible_centroid_of_a_box_seen_from_above_is_its_centre():
+    from maniskill_tactile.grasp.episode import _object_points, visible_centroid
+
+    depth, k, c2w = _box_depth((0.03, -0.01), 0.5, 0.08, 0.03, 0.04)
+    xy = visible_centroid(_object_points(depth, {"intrinsic": k, "cam2world": c2w}))
+    torch.testing.assert_close(xy, torch.tensor([[0.03, -0.01]]), atol=1e-3, rtol=0)

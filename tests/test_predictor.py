@@ -143,6 +143,33 @@ def test_object_force_predictor_fits_a_datasets_known_rows_and_reads_id_and_comm
         SelectionConfig(baseline="mass", dataset=str(root))
 
 
+def test_object_lever_predictor_reads_each_candidates_lever_and_names_a_dataset_without_it(tmp_path):
+    import h5py
+
+    from lightning_module.predictor import ObjectForcePredictor
+    from maniskill_tactile.grasp_selection.config import SelectionConfig
+
+    root = make_fake_dataset(tmp_path / "ds", n_samples=40, n_unknown=0, side_size=(16, 16), tactile_size=(12, 10))
+    pred = ObjectForcePredictor.from_dataset(root, lever=True)
+    assert pred.rule.lever is not None and keys.GRASP_LEVER in pred.needs
+    ids = np.array(sorted(pred.rule.coef), dtype=object)
+    batch = {keys.OBJECT_ID: ids, keys.HOLD_FORCE: np.full(len(ids), 3.0, np.float32),
+             keys.GRASP_LEVER: np.linspace(0.0, 0.03, len(ids)).astype(np.float32)}
+    np.testing.assert_allclose(pred.predict(batch), pred.rule.probability(
+        ids, batch[keys.HOLD_FORCE], batch[keys.GRASP_LEVER]), rtol=1e-6)
+    with pytest.raises(KeyError, match="grasp_lever"):
+        pred.predict({k: v for k, v in batch.items() if k != keys.GRASP_LEVER})
+    SelectionConfig(baseline="object_lever", dataset=str(root))
+    SelectionConfig(prior="object_lever", checkpoint="x.ckpt", dataset=str(root))
+    # a dataset collected before the key existed: the error names it
+    for shard in (root / "shards").glob("*.h5"):
+        with h5py.File(shard, "a") as f:
+            del f[keys.GRASP_LEVER]
+    with pytest.raises(ValueError, match="grasp_lever"):
+        ObjectForcePredictor.from_dataset(root, lever=True)
+    assert ObjectForcePredictor.from_dataset(root).rule.lever is None  # the plain rule does not need it
+
+
 def test_product_predictor_multiplies_its_factors_and_reads_all_their_inputs(tmp_path):
     from types import SimpleNamespace
 

@@ -38,7 +38,8 @@ from .layout import ATTEMPT, FORMAT_VERSION, index_path, object_selection_dir
 
 log = logging.getLogger(__name__)
 
-OPTIONAL_KEYS = frozenset({keys.HOLD_FORCE})  # shards written before it existed lack it (docs/dataset_format.md)
+# shards written before these existed lack them (docs/dataset_format.md)
+OPTIONAL_KEYS = frozenset({keys.HOLD_FORCE, keys.GRASP_LEVER})
 MAX_LISTED = 20  # problems spelled out in the error message; the count covers all
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -304,6 +304,7 @@ def plan_grasp(
     depth = base.capture_overhead_depth()[keys.DEPTH]
     cam = base.overhead_camera_params()
     grasp = planner.plan(depth, cam["intrinsic"], cam["cam2world"])
+    grasp = replace(grasp, object_xy=visible_centroid(_object_points(depth, cam)))
     if perturbation is not None:
         if seeds is None:
             raise ValueError("plan_grasp: a perturbation needs the attempts' seeds")
@@ -571,10 +572,19 @@ def overhead_object_points(env) -> tuple[torch.Tensor, torch.Tensor]:
     """What the overhead depth camera sees of the object now: ([B,H,W,3] world points, [B,H,W] bool above the
     table by more than 4 mm). The robot must be parked out of view (`park_robot`)."""
     base = env.unwrapped
-    depth = base.capture_overhead_depth()[keys.DEPTH]
-    cam = base.overhead_camera_params()
+    return _object_points(base.capture_overhead_depth()[keys.DEPTH], base.overhead_camera_params())
+
+
+def _object_points(depth: torch.Tensor, cam: dict) -> tuple[torch.Tensor, torch.Tensor]:
     pts = deproject(depth, cam["intrinsic"], cam["cam2world"])
     return pts, pts[..., 2] > 0.004
+
+
+def visible_centroid(view: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+    """[B,2] world x, y: the mean of an `overhead_object_points` view's object pixels (the origin where none)."""
+    pts, mask = view
+    n = mask.flatten(1).sum(1).clamp(min=1)
+    return (pts[..., :2] * mask[..., None]).flatten(1, 2).sum(1) / n[:, None]
 
 
 def sensed_disturbance(before, after, config: EpisodeConfig | None = None) -> torch.Tensor:
@@ -586,8 +596,7 @@ def sensed_disturbance(before, after, config: EpisodeConfig | None = None) -> to
 
     def summary(view):
         pts, mask = view
-        n = mask.flatten(1).sum(1).clamp(min=1)
-        xy = (pts[..., :2] * mask[..., None]).flatten(1, 2).sum(1) / n[:, None]
+        xy = visible_centroid(view)
         z = torch.where(mask, pts[..., 2], torch.full_like(pts[..., 2], float("nan"))).flatten(1)
         return xy, torch.nanquantile(z, 0.9, dim=1), mask.flatten(1).any(1)
 
@@ -701,6 +710,8 @@ def _sample(base, seeds, data, grasp: Grasp, width, obj_pose, label, hold_force)
         keys.HOLD_FORCE: np_(hold_force).astype(np.float32),
         keys.GRIPPER_WIDTH: np_(width).astype(np.float32),
         keys.GRASP: np_(grasp.as_array()).astype(np.float32),
+        keys.GRASP_LEVER: (np_(lever).astype(np.float32) if (lever := grasp.lever()) is not None
+                           else np.full(len(seeds), np.nan, dtype=np.float32)),
         keys.OBJECT_POSE: np_(obj_pose).astype(np.float32),
         keys.OBJECT_ID: np.array(base.sub_object_ids, dtype=object),
         keys.MESH_SOURCE: np.array(base.sub_mesh_sources, dtype=object),

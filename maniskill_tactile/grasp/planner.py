@@ -39,10 +39,22 @@ class Grasp:
     height: torch.Tensor  # [B] top of the object under the grasp, metres above the table
     width: torch.Tensor  # [B] opening needed, metres
     quality: torch.Tensor  # [B] in [0, 1]
+    object_xy: torch.Tensor | None = None
+    """[B,2] world x, y of the object's visible centroid in the overhead depth image this grasp was planned on
+    (`episode.plan_grasp` sets it; None where unknown). It is what a robot knows of the object's centre."""
 
     def as_array(self) -> torch.Tensor:
         """[B,6] x, y, z, yaw, width, quality (the dataset's `keys.GRASP` layout)."""
         return torch.cat([self.center, self.yaw[:, None], self.width[:, None], self.quality[:, None]], dim=1)
+
+    def lever(self) -> torch.Tensor | None:
+        """[B] m: the horizontal distance from `object_xy` to the closing axis (the line through `center` along
+        `yaw`) -- roughly the arm with which the object's weight turns it about the axis the pads hold it by,
+        which only the pads' torsional friction resists. None without `object_xy`."""
+        if self.object_xy is None:
+            return None
+        d = self.object_xy.to(self.center.dtype) - self.center[:, :2]
+        return (d[:, 0] * torch.sin(self.yaw) - d[:, 1] * torch.cos(self.yaw)).abs()
 
 
 def wrap_yaw(yaw: torch.Tensor) -> torch.Tensor:
@@ -261,7 +273,8 @@ class GraspPerturbation:
         z = torch.minimum(center[:, 2] + self.height_std * noise[:, 3], torch.maximum(highest, center[:, 2]))
         center[:, 2] = z.clamp(min=self.min_tcp_z)
         return Grasp(
-            center, wrap_yaw(grasp.yaw + self.yaw_std * noise[:, 2]), grasp.height, grasp.width, grasp.quality
+            center, wrap_yaw(grasp.yaw + self.yaw_std * noise[:, 2]), grasp.height, grasp.width, grasp.quality,
+            grasp.object_xy,
         )
 
     def apply_clear(
@@ -283,7 +296,7 @@ class GraspPerturbation:
             take = ok.to(out.center.device)
             out = Grasp(
                 torch.where(take[:, None], trial.center, out.center), torch.where(take, trial.yaw, out.yaw),
-                out.height, out.width, out.quality,
+                out.height, out.width, out.quality, out.object_xy,
             )
             used[ok] = r
             clear |= ok

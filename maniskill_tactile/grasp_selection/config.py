@@ -22,8 +22,9 @@ from .rule import check_skip_reasons
 SPLITS = ("known", "unknown")
 CANDIDATE_SOURCES = ("perturb", "detector")
 PROTOCOLS = ("restore", "deployable")
-BASELINES = (None, "object_force")
-PRIORS = (None, "object_force")
+FORCE_RULES = ("object_force", "object_lever")  # the per-object force rule, and with the grasp's lever term
+BASELINES = (None, *FORCE_RULES)
+PRIORS = (None, *FORCE_RULES)
 OBJECTIVES = ("likely", "gentle", "first_sure", "first_valid_gentle")
 
 
@@ -35,9 +36,12 @@ class SelectionConfig:
     """CLI: a trained model's ``checkpoints/model.ckpt``, or a list of them (their mean P(success))."""
     baseline: str | None = None
     """CLI: instead of a checkpoint, "object_force": the per-object force rule fitted on `dataset`'s known rows
-    (`lightning_module.baselines.ObjectForceRule`: P from the object id and the commanded hold force alone)."""
+    (`lightning_module.baselines.ObjectForceRule`: P from the object id and the commanded hold force alone);
+    "object_lever": the same rule with a term for the grasp's lever (`keys.GRASP_LEVER`: how far the object's
+    visible centroid in the planner's overhead image lies from the closing axis), which `dataset` must have."""
     prior: str | None = None
-    """CLI: with a checkpoint, "object_force": its P(success) times the per-object force rule's, fitted on `dataset`
+    """CLI: with a checkpoint, "object_force" (or "object_lever", see `baseline`): its P(success) times the
+    per-object force rule's, fitted on `dataset`
     (`lightning_module.predictor.ProductPredictor`): a grasp must look like it holds *and* its commanded force must
     be one this object holds at."""
     dataset: str | None = None

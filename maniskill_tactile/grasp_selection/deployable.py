@@ -133,6 +133,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
     base.restore_episode_state(start)
     view = overhead_object_points(env)
     probs, touch_reasons, sensed, true_disturbed, captures, forces, hold = [], [], [], [], [], [], []
+    levers = []  # keys.GRASP_LEVER of each capture: a force rule with the lever term replays from it
     factors, factor_probs = getattr(predictor, "factor_probabilities", None), []
     for cand in cands:
         ex = execute_grasp(env, cand, _at(episode, levels[0]) if levels else episode, cmd, seeds=seeds)
@@ -150,6 +151,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
                 probs.append(factor_probs[-1].prod(0))
             forces.append(np.asarray(batch[keys.PAD_FORCE], dtype=np.float64).mean(1))
             hold.append(ex.hold_force.cpu().numpy().astype(np.float64))
+            levers.append(np.asarray(batch[keys.GRASP_LEVER], dtype=np.float64).reshape(-1))
             true_disturbed.append(ex.disturbed.cpu().numpy().copy())
             known = dataclasses.replace(ex, disturbed=torch.zeros_like(ex.disturbed))  # what is known at the capture
             touch_reasons.append(reject_reasons(known, episode))
@@ -206,6 +208,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         "true_disturbed": np.stack(true_disturbed, 1),
         "mean_pad_force": np.stack(forces, 1),
         "hold_force": hold_force if levels else None,
+        "grasp_lever": np.stack(levers, 1),
         "chosen": chosen,
         "lifted_as_held": held,
         "first_valid": first_valid,
@@ -241,6 +244,7 @@ def _entries(r: dict, n: int) -> list[dict]:
             "sensed_disturbed": [bool(x) for x in r["sensed_disturbed"][i]],
             "true_disturbed": [bool(x) for x in r["true_disturbed"][i]],
             "mean_pad_force": [round(float(x), 4) for x in r["mean_pad_force"][i]],
+            "grasp_lever": [round(float(x), 5) for x in r["grasp_lever"][i]],
             "chosen": int(r["chosen"][i]),
             "lifted_as_held": bool(r["lifted_as_held"][i]),
             "first_valid": int(r["first_valid"][i]),

@@ -81,7 +81,8 @@ def detector_candidates(env, planner: GraspPlanner, first: Grasp, k: int) -> lis
     base = env.unwrapped
     depth = base.capture_overhead_depth()[keys.DEPTH]
     cam = base.overhead_camera_params()
-    return [first, *planner.top_k(depth, cam["intrinsic"], cam["cam2world"], k)[1:]]
+    return [first, *(dataclasses.replace(g, object_xy=first.object_xy)  # the same image: the same centroid
+                     for g in planner.top_k(depth, cam["intrinsic"], cam["cam2world"], k)[1:])]
 
 
 def select_grasps(
