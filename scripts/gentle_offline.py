@@ -19,6 +19,8 @@ No simulator: about 40 s for 1824 candidates and two ensembles on this 2-core CP
 replays the any-grasp rule (the planner's first grasp at its first level with P >= tau) on a deployable run
 instead: there the first grasp is lifted from every capture of its squeeze test, the path the robot takes, and a
 ``prior=`` run stores each factor's probabilities, so the product and each factor alone are replayed.
+``--rule object_lever=DATA`` (or object_force) replays a force rule fitted on DATA from the run's stored objects,
+commanded forces and grasp levers; on a ``direct_levels=true`` run also closing straight at the rule's force.
 """
 
 from __future__ import annotations
@@ -120,11 +122,17 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dic
         lab = np.array([e["first_grasp_level_labels"] for e in flat], dtype=bool)
         force = np.array([e["hold_force"][:n_lv] for e in flat])
         holds = lab.any(1)
+        direct = all("first_grasp_direct_labels" in e for e in flat)  # a direct_levels=true run
         named = {"predictor": lambda o, e: np.array(e["probability"])}
         for f, name in enumerate(result.get("factors") or []):
             named[name] = lambda o, e, f=f: np.array(e["factor_probability"][f])
+        paths = dict.fromkeys(named, "first_grasp_level_labels")
         for name, rule in (rules or {}).items():  # a run's own factor of that name keeps its name
-            named[f"{name} (refit)" if name in named else name] = lambda o, e, rule=rule: rule_probability(rule, o, e)
+            name = f"{name} (refit)" if name in named else name
+            named[name] = lambda o, e, rule=rule: rule_probability(rule, o, e)
+            paths[name] = "first_grasp_level_labels"
+            if direct:  # a rule knows its force before contact: it can close straight at it
+                named[f"{name}, direct close"], paths[f"{name}, direct close"] = named[name], "first_grasp_direct_labels"
         replayed = {}
         for name, prob_of in named.items():
             replayed[name] = {}
@@ -134,7 +142,7 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dic
                 for o, es in eps.items():
                     p = probs[o]
                     chosen, _ = choose_first_valid_gentle(p, np.ones(p.shape, dtype=bool), tau, n_lv)
-                    ok = np.array([e["first_grasp_level_labels"][c] for e, c in zip(es, chosen, strict=True)], dtype=float)
+                    ok = np.array([e[paths[name]][c] for e, c in zip(es, chosen, strict=True)], dtype=float)
                     diff[o] = ok - np.array([e["strongest_fixed_label"] for e in es])
                     got += list(ok)
                     frc += [e["hold_force"][c] for e, c in zip(es, chosen, strict=True)]
@@ -143,6 +151,11 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dic
                       "squeezed": float(lab[:, -1].mean()), "oracle": float(holds.mean()),
                       "gentlest": float(force[holds, lab[holds].argmax(1)].mean()) if holds.any() else float("nan"),
                       "rules": replayed}  # fmt: skip
+        if direct:  # the oracle over straight closes of the first grasp, and its gentlest holding level
+            dl = np.array([e["first_grasp_direct_labels"] for e in flat], dtype=bool)
+            dh = dl.any(1)
+            out[split]["direct_oracle"] = float(dh.mean())
+            out[split]["direct_gentlest"] = float(force[dh, dl[dh].argmax(1)].mean()) if dh.any() else float("nan")
     return out
 
 
@@ -171,7 +184,9 @@ def print_deployable(path, result: dict | None = None, rules: dict | None = None
     for split, r in replayed.items():
         print(f"  {split}: {r['episodes']} episodes; strongest fixed {r['strongest']:.3f}; squeezed strongest "
               f"{r['squeezed']:.3f}; oracle along the squeeze test {r['oracle']:.3f}, its gentlest holding level "
-              f"{r['gentlest']:.2f} N mean where one holds")
+              f"{r['gentlest']:.2f} N mean where one holds"
+              + (f"; over straight closes at each level {r['direct_oracle']:.3f}, gentlest {r['direct_gentlest']:.2f} N"
+                 if "direct_oracle" in r else ""))
         for name, cells in r["rules"].items():
             print(f"    {name:14s} " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * c[2]:+.1f} "
                                                   f"[{100 * c[3]:+.1f}, {100 * c[4]:+.1f}])" for t, c in cells.items()))

@@ -83,3 +83,17 @@ def test_a_force_rule_replays_from_the_stored_object_forces_and_levers():
         go.replay_deployable(old, taus=(0.8,), rules={"object_lever": lever_rule})
     assert go.replay_deployable(old, taus=(0.8,), rules={"object_force": plain_rule})["known"]["rules"][
         "object_force"][0.8][:2] == (1.0, pytest.approx(2.0))  # the plain rule replays on runs without levers
+
+
+def test_a_rule_also_replays_closing_straight_at_its_force_where_the_run_closed_at_every_level():
+    from lightning_module.baselines import ObjectForceRule
+    from lightning_module.predictor import ObjectForcePredictor
+
+    # trusted (tau 0.8) from 2 N; on the squeeze path the grasp holds only at the top level, closed straight from 2 N
+    rule = ObjectForcePredictor(ObjectForceRule(coef={"a": (-1.0, 4.0)}, pooled=(0.0, 0.0)))
+    e = {**_episode([0, 0, 1], [0.0] * 3, 1), "first_grasp_direct_labels": [0, 1, 1]}
+    result = {"hold_forces": LEVELS, "splits": {"known": {"per_object": {"a": {"episodes_detail": [e]}}}}}
+    r = go.replay_deployable(result, taus=(0.8,), rules={"object_force": rule})["known"]
+    assert r["rules"]["object_force"][0.8][:3] == (0.0, pytest.approx(2.0), -1.0)  # squeezed to 2 N: drops
+    assert r["rules"]["object_force, direct close"][0.8][:3] == (1.0, pytest.approx(2.0), 0.0)  # closed at 2 N
+    assert (r["direct_oracle"], r["direct_gentlest"]) == (1.0, pytest.approx(2.0)) and r["gentlest"] == 4.0

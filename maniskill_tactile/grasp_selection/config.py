@@ -63,6 +63,12 @@ class SelectionConfig:
     """Hold-force levels (N): every grasp candidate is also tried at each, so K grasps give K x len(hold_forces)
     candidates (grasp-major); None = each candidate holds the episode's own force. In the deployable protocol each
     grasp is closed once and squeezed up through the levels (sorted ascending), one capture per level."""
+    direct_levels: bool = False
+    """Deployable, with hold_forces: also close the planner's first grasp straight at each level from the
+    episode's start state and lift it (``first_grasp_direct_labels``; the top level is the strongest fixed arm,
+    so L - 1 closes and lifts more per episode). A force rule that needs no capture (``baseline=object_force`` or
+    ``object_lever``: object, commanded force and lever are known before contact) can command its force at the
+    close, like the strongest fixed arm commands 8 N; `gentle_offline.py --rule` then replays that robot too."""
     objective: str = "likely"
     """"likely": the most likely to hold (`choose`); "gentle": the lowest hold force whose P(success) >= `tau`
     (`choose_gentle`; needs hold_forces); "first_sure": the first candidate in probe order with P(success) >= `tau`
@@ -139,6 +145,9 @@ class SelectionConfig:
             raise ValueError(f"SelectionConfig.objective must be one of {OBJECTIVES}, got {self.objective!r}")
         if self.objective in ("gentle", "first_valid_gentle") and not self.hold_forces:
             raise ValueError(f"SelectionConfig.objective={self.objective!r} needs hold_forces (the levels to choose among)")
+        if self.direct_levels and (self.protocol != "deployable" or not self.hold_forces):
+            raise ValueError("SelectionConfig.direct_levels closes the first grasp at each of hold_forces in the "
+                             "deployable protocol: it needs protocol='deployable' and hold_forces")
         if self.objective == "first_valid_gentle" and self.protocol != "deployable":
             raise ValueError("SelectionConfig.objective='first_valid_gentle' is a probing robot's rule: it needs "
                              "protocol='deployable'")

@@ -128,6 +128,14 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         ex = execute_grasp(env, cands[0], _at(episode, levels[-1]), cmd, seeds=seeds)
         labels["strongest_fixed"] = lift_and_label(env, ex, episode).cpu().numpy().astype(bool)
         arm_force["strongest_fixed"] = np.full(len(seeds), levels[-1])
+    direct_labels = None
+    if levels and cfg.direct_levels:  # the first grasp closed straight at every level (the top one: strongest fixed)
+        direct = []
+        for force in levels[:-1]:
+            base.restore_episode_state(start)
+            ex = execute_grasp(env, cands[0], _at(episode, force), cmd, seeds=seeds)
+            direct.append(lift_and_label(env, ex, episode).cpu().numpy().astype(bool))
+        direct_labels = np.stack([*direct, labels["strongest_fixed"]], 1)
 
     # the probe sequence, no restores between probes; with levels, a squeeze test per grasp
     base.restore_episode_state(start)
@@ -203,6 +211,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         "probability": prob,
         "factor_probability": np.stack(factor_probs, 2).transpose(1, 0, 2) if factor_probs else None,  # [B,F,KL]
         "first_grasp_level_labels": level_labels,
+        "first_grasp_direct_labels": direct_labels,
         "reason": reason,
         "sensed_disturbed": np.stack(sensed, 1),
         "true_disturbed": np.stack(true_disturbed, 1),
@@ -254,6 +263,8 @@ def _entries(r: dict, n: int) -> list[dict]:
         if r["hold_force"] is not None:
             e["hold_force"] = [round(float(x), 4) for x in r["hold_force"][i]]
             e["first_grasp_level_labels"] = [int(x) for x in r["first_grasp_level_labels"][i]]
+        if r.get("first_grasp_direct_labels") is not None:
+            e["first_grasp_direct_labels"] = [int(x) for x in r["first_grasp_direct_labels"][i]]
         if r["factor_probability"] is not None:
             e["factor_probability"] = [[round(float(x), 6) for x in f] for f in r["factor_probability"][i]]
         out.append(e)
