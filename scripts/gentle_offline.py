@@ -123,7 +123,7 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dic
         force = np.array([e["hold_force"][:n_lv] for e in flat])
         holds = lab.any(1)
         direct = all("first_grasp_direct_labels" in e for e in flat)  # a direct_levels=true run
-        named = {"predictor": lambda o, e: np.array(e["probability"])}
+        named = {} if result.get("mixed_predictors") else {"predictor": lambda o, e: np.array(e["probability"])}
         for f, name in enumerate(result.get("factors") or []):
             named[name] = lambda o, e, f=f: np.array(e["factor_probability"][f])
         paths = dict.fromkeys(named, "first_grasp_level_labels")
@@ -161,11 +161,16 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dic
 
 def pooled(results: list[dict]) -> dict:
     """One result whose objects hold the episodes of all `results` (runs on other seeds, the same levels): the
-    intervals then resample objects over every run's episodes."""
+    intervals then resample objects over every run's episodes. Runs made with different predictors pool too
+    (``mixed_predictors``): their own predictor and factors are then not replayed, only `replay_deployable`'s
+    ``rules``, which are scored from what every run stored."""
     levels = {tuple(r.get("hold_forces") or ()) for r in results}
     if len(levels) != 1:
         raise ValueError(f"--pool: the runs have different hold_forces {sorted(levels)}")
     out = json.loads(json.dumps(results[0]))
+    if len({json.dumps([r.get(k) for k in ("checkpoint", "baseline", "prior", "factors")]) for r in results}) > 1:
+        out["mixed_predictors"] = True  # the runs' own predictors differ: only --rule replays mean anything pooled
+        out["factors"] = None
     for r in results[1:]:
         for split, v in r["splits"].items():
             mine = out["splits"].setdefault(split, {"per_object": {}})["per_object"]

@@ -9,13 +9,17 @@ For every sample of a recorded dataset it computes, from what the dataset alread
                grasp lies on the object
   print area   the left pad's deformed area (mm^2, > 0.1 mm) at the capture: an edge or a rim gives a thin strip,
                a face a large patch; touch sees it
+  visible lever the same distance (mm) from the object's visible centroid in the overhead depth image the grasp was
+               planned on (`keys.GRASP_LEVER`, datasets collected since session 13): what a robot knows of it
   print area beyond the force's
                the residual of log(print area) after a per-object line in log(weaker pad force): under the pressure
                gel a larger force also prints a larger area, so this is the contact's shape (edge vs face) at a
                given force
 and reports each one's AUROC for the lift outcome among the samples of one object (0.5 = no information; a value
 below 0.5 means more of it predicts failure), averaged over the objects whose samples hold both classes, with a
-95 % interval that resamples whole objects. Nothing is scripted: the outcomes are PhysX's.
+95 % interval that resamples whole objects. Nothing is scripted: the outcomes are PhysX's. With the visible lever
+it also compares the per-object force rule (`baselines.ObjectForceRule`) with and without its lever term on the
+trainer's folds: within-object AUROC and log loss of the test rows.
 
 Usage: python scripts/grip_causes.py DATASET [--out FILE.md] [--split known|unknown|all]
 """
@@ -42,12 +46,13 @@ from maniskill_tactile.tactile.config import TactileSensorConfig
 
 MEASURED = ("hold_force", "pad_force", "lever_arm", "print_area")  # read or computed per sample
 FEATURES = (*MEASURED, "area_beyond_force")  # ... and derived from them per object
-UNITS = {"hold_force": "N", "pad_force": "N", "lever_arm": "mm", "print_area": "mm²", "area_beyond_force": "log"}
+UNITS = {"hold_force": "N", "pad_force": "N", "lever_arm": "mm", "print_area": "mm²", "area_beyond_force": "log",
+         "visible_lever": "mm"}
 NAMES = {"hold_force": "hold force (commanded)", "pad_force": "weaker pad's force at capture",
          "lever_arm": "lever arm of the centre of mass", "print_area": "left print area",
-         "area_beyond_force": "print area beyond the force's"}
+         "area_beyond_force": "print area beyond the force's", "visible_lever": "lever of the visible centroid"}
 SEES = {"hold_force": "force reading", "pad_force": "force reading (F)", "lever_arm": "vision, depth",
-        "print_area": "touch", "area_beyond_force": "touch"}
+        "print_area": "touch", "area_beyond_force": "touch", "visible_lever": "overhead depth (planning)"}
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -76,8 +81,16 @@ def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
              keys.MESH_SOURCE)
     com_cache: dict[tuple, np.ndarray] = {}
     out = {k: [] for k in (*MEASURED, "label", "object_id")}
+    first = index.iloc[0]
+    try:
+        reader.read(first["shard"], int(first["row"]), [keys.GRASP_LEVER])
+        out["visible_lever"] = []  # collected by code that records it
+    except KeyError:
+        pass
     try:
         for row in tqdm(index.itertuples(), total=len(index), desc="samples", unit="smp"):
+            if "visible_lever" in out:
+                out["visible_lever"].append(float(reader.read(row.shard, int(row.row), [keys.GRASP_LEVER])[0]) * 1000)
             grasp, pose, hold, pad, deform, source = reader.read(row.shard, int(row.row), names)
             source = source.decode() if isinstance(source, bytes) else str(source)
             key = (row.object_id, float(row.scale), source)
@@ -100,6 +113,38 @@ def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
         slope, icpt = np.polyfit(x, y, 1) if np.ptp(x) > 0 else (0.0, y.mean())
         f["area_beyond_force"][m] = y - (slope * x + icpt)
     return f
+
+
+def lever_rule_rows(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
+    """The per-object force rule on ln(commanded force), without and with its term for the visible lever, fitted on
+    each of the trainer's folds' training rows: within-object AUROC (mean over objects, interval resampling
+    objects) and log loss of the test rows. What the lever adds to knowing the object and the force."""
+    from lightning_module.baselines import fit_object_force_rule
+
+    objects, label, force, lever = f["object_id"], f["label"], f["hold_force"], f["visible_lever"] / 1000
+    prob = {"per-object force rule": np.zeros(len(label)), "... with the lever term": np.zeros(len(label))}
+    tested = np.zeros(len(label), dtype=bool)
+    for train, test in fold_splits(objects, label, n_folds=n_folds):
+        for name, lv in zip(prob, (None, lever), strict=True):
+            rule = fit_object_force_rule(objects[train], force[train], label[train],
+                                         lever=None if lv is None else lv[train])
+            prob[name][test] = rule.probability(objects[test], force[test], None if lv is None else lv[test])
+        tested[test] = True
+    rows = []
+    for name, p in prob.items():
+        per_obj = {}
+        for o in sorted(set(objects[tested])):
+            m = tested & (objects == o)
+            a = auroc(p[m], label[m])
+            if a is not None:
+                per_obj[o] = [a]
+        mean, lo, hi = object_bootstrap(per_obj)
+        q = np.clip(p[tested], 1e-9, 1 - 1e-9)
+        loss = -np.mean(label[tested] * np.log(q) + (1 - label[tested]) * np.log(1 - q))
+        rows.append(f"| {name} | {mean:.3f} | [{lo:.3f}, {hi:.3f}] | {loss:.3f} |")
+    return ["", f"The per-object force rule on the same {n_folds} folds, without and with the visible lever "
+            "(test rows):", "", "| rule | within-object AUROC | 95 % interval | log loss |", "|---|---|---|---|",
+            *rows]
 
 
 def fit_threshold(x: np.ndarray, label: np.ndarray) -> float:
@@ -154,7 +199,8 @@ def report(f: dict[str, np.ndarray], root: Path, split: str) -> str:
              "| quantity | seen by | objects | mean AUROC | 95 % interval | median (all samples) |",
              "|---|---|---|---|---|---|"]
     per_feature = {}
-    for feat in FEATURES:
+    features = (*FEATURES, "visible_lever") if "visible_lever" in f else FEATURES
+    for feat in features:
         per_obj = {}
         for obj in objects:
             m = f["object_id"] == obj
@@ -185,6 +231,8 @@ def report(f: dict[str, np.ndarray], root: Path, split: str) -> str:
         sel = tert == t
         lines.append(f"| {name} | {int(sel.sum())} | {f['label'][sel].mean() * 100:.1f} % |")
     lines += physics_rule(f)
+    if "visible_lever" in f:
+        lines += lever_rule_rows(f)
     return "\n".join(lines) + "\n"
 
 

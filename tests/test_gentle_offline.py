@@ -56,6 +56,9 @@ def test_pooled_runs_replay_as_one():
     both = go.pooled([run([1, 1, 1]), run([0, 1, 1])])
     r = go.replay_deployable(both, taus=(0.8,))["known"]
     assert r["episodes"] == 2 and r["rules"]["predictor"][0.8][:2] == (0.5, pytest.approx(1.0))
+    # runs with different predictors: their own P mean nothing pooled, so only rules are replayed
+    mixed = go.pooled([run([1, 1, 1]), {**run([0, 1, 1]), "baseline": "object_force"}])
+    assert mixed["mixed_predictors"] and go.replay_deployable(mixed, taus=(0.8,))["known"]["rules"] == {}
     with pytest.raises(ValueError, match="different hold_forces"):
         go.pooled([run([1, 1, 1]), {**run([1, 1, 1]), "hold_forces": [1.0, 8.0]}])
 

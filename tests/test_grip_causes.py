@@ -49,3 +49,16 @@ def test_per_object_force_threshold_finds_thresholds_the_mass_rule_cannot():
     assert rows["per-object force threshold"] >= 99.0
     assert rows["force / mass rule"] < 90.0
     assert 45.0 <= rows["per-object majority"] <= 90.0
+
+
+def test_the_lever_term_adds_what_the_lever_decides_within_an_object():
+    # one object holding where F > 2 N * (1 + lever / 1 cm): force alone ranks its rows less well than with the lever
+    rng = np.random.default_rng(2)
+    n = 600
+    force, lever = np.exp(rng.uniform(0.0, np.log(20.0), n)), rng.uniform(0.0, 20.0, n)  # N, mm
+    objects = np.array(["a", "b"] * (n // 2))
+    label = (force > 2.0 * (1 + lever / 10.0)).astype(int)
+    rows = [r for r in gc.lever_rule_rows({"object_id": objects, "label": label, "hold_force": force,
+                                           "visible_lever": lever}) if r.startswith("| ") and "AUROC" not in r]
+    (plain_auc, plain_loss), (lever_auc, lever_loss) = [(float(r.split("|")[2]), float(r.split("|")[4])) for r in rows]
+    assert lever_auc > plain_auc and lever_loss < 0.8 * plain_loss
