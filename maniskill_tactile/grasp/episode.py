@@ -304,7 +304,10 @@ def plan_grasp(
     depth = base.capture_overhead_depth()[keys.DEPTH]
     cam = base.overhead_camera_params()
     grasp = planner.plan(depth, cam["intrinsic"], cam["cam2world"])
-    grasp = replace(grasp, object_xy=visible_centroid(_object_points(depth, cam)))
+    view = _object_points(depth, cam)
+    xy = visible_centroid(view)
+    xy[~view[1].flatten(1).any(1)] = float("nan")  # nothing above the table: no centroid, so no lever
+    grasp = replace(grasp, object_xy=xy)
     if perturbation is not None:
         if seeds is None:
             raise ValueError("plan_grasp: a perturbation needs the attempts' seeds")
