@@ -36,6 +36,7 @@ from lightning_module.predictor import EnsemblePredictor, ObjectForcePredictor, 
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
 from maniskill_tactile.dataset.shards import ShardReader
+from maniskill_tactile.grasp_selection.config import FORCE_RULES
 from maniskill_tactile.grasp_selection.results import object_bootstrap
 from maniskill_tactile.grasp_selection.rule import choose_first_valid_gentle, first_valid_index
 
@@ -57,7 +58,7 @@ def load(spec: str, loaded: dict | None = None):
         if missing:
             raise SystemExit(f"--predictor {spec}: {missing} not named by an earlier --predictor (have {sorted(loaded)})")
         return name, ProductPredictor([loaded[p] for p in parts])
-    if name in ("object_force", "object_lever"):
+    if name in FORCE_RULES:
         return name, ObjectForcePredictor.from_dataset(path, lever=name == "object_lever")
     ckpts = sorted(Path(path).glob("*/checkpoints/model.ckpt"))
     if not ckpts:
@@ -218,7 +219,7 @@ def main(argv=None) -> int:
         rules = {}
         for spec in args.rule:
             name, path = spec.partition("=")[::2]
-            if name not in ("object_force", "object_lever") or not path:
+            if name not in FORCE_RULES or not path:
                 ap.error(f"--rule expects object_force=DATA or object_lever=DATA, got {spec!r}")
             rules[name] = load(spec)[1]
         if not args.pool:

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from lightning_module.baselines import auroc, predict_object_majority
+from lightning_module.baselines import auroc, predict_object_majority, within_object_aurocs
 from lightning_module.folds import fold_splits
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
@@ -85,13 +85,14 @@ def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
     try:
         reader.read(first["shard"], int(first["row"]), [keys.GRASP_LEVER])
         out["visible_lever"] = []  # collected by code that records it
+        names += (keys.GRASP_LEVER,)
     except KeyError:
         pass
     try:
         for row in tqdm(index.itertuples(), total=len(index), desc="samples", unit="smp"):
-            if "visible_lever" in out:
-                out["visible_lever"].append(float(reader.read(row.shard, int(row.row), [keys.GRASP_LEVER])[0]) * 1000)
-            grasp, pose, hold, pad, deform, source = reader.read(row.shard, int(row.row), names)
+            grasp, pose, hold, pad, deform, source, *lever = reader.read(row.shard, int(row.row), names)
+            if lever:
+                out["visible_lever"].append(float(lever[0]) * 1000)
             source = source.decode() if isinstance(source, bytes) else str(source)
             key = (row.object_id, float(row.scale), source)
             if key not in com_cache:
@@ -132,13 +133,8 @@ def lever_rule_rows(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
         tested[test] = True
     rows = []
     for name, p in prob.items():
-        per_obj = {}
-        for o in sorted(set(objects[tested])):
-            m = tested & (objects == o)
-            a = auroc(p[m], label[m])
-            if a is not None:
-                per_obj[o] = [a]
-        mean, lo, hi = object_bootstrap(per_obj)
+        per_obj = within_object_aurocs(p[tested], label[tested], objects[tested])
+        mean, lo, hi = object_bootstrap({o: [a] for o, a in per_obj.items()})
         q = np.clip(p[tested], 1e-9, 1 - 1e-9)
         loss = -np.mean(label[tested] * np.log(q) + (1 - label[tested]) * np.log(1 - q))
         rows.append(f"| {name} | {mean:.3f} | [{lo:.3f}, {hi:.3f}] | {loss:.3f} |")

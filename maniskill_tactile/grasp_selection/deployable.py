@@ -123,19 +123,18 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
     ex = execute_grasp(env, cands[0], episode, cmd, seeds=seeds)
     labels = {"first_choice": lift_and_label(env, ex, episode).cpu().numpy().astype(bool)}
     arm_force = {"first_choice": ex.hold_force.cpu().numpy().astype(np.float64)}
-    if levels:  # and at the strongest level
-        base.restore_episode_state(start)
-        ex = execute_grasp(env, cands[0], _at(episode, levels[-1]), cmd, seeds=seeds)
-        labels["strongest_fixed"] = lift_and_label(env, ex, episode).cpu().numpy().astype(bool)
-        arm_force["strongest_fixed"] = np.full(len(seeds), levels[-1])
+    # and closed straight at the strongest level (strongest fixed); with direct_levels at each level below too
     direct_labels = None
-    if levels and cfg.direct_levels:  # the first grasp closed straight at every level (the top one: strongest fixed)
-        direct = []
-        for force in levels[:-1]:
+    if levels:
+        straight = {}
+        for force in [levels[-1], *levels[:-1]] if cfg.direct_levels else levels[-1:]:
             base.restore_episode_state(start)
             ex = execute_grasp(env, cands[0], _at(episode, force), cmd, seeds=seeds)
-            direct.append(lift_and_label(env, ex, episode).cpu().numpy().astype(bool))
-        direct_labels = np.stack([*direct, labels["strongest_fixed"]], 1)
+            straight[force] = lift_and_label(env, ex, episode).cpu().numpy().astype(bool)
+        labels["strongest_fixed"] = straight[levels[-1]]
+        arm_force["strongest_fixed"] = np.full(len(seeds), levels[-1])
+        if cfg.direct_levels:
+            direct_labels = np.stack([straight[f] for f in levels], 1)
 
     # the probe sequence, no restores between probes; with levels, a squeeze test per grasp
     base.restore_episode_state(start)
