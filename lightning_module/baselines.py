@@ -196,6 +196,39 @@ def fit_object_force_rule(object_id, force, label, ridge: float = 0.1, lever=Non
                            lever=(float(w[-1]) / LEVER_UNIT, float(pc) / LEVER_UNIT))
 
 
+@dataclass(frozen=True)
+class ForceTable:
+    """One commanded hold force per object: the lowest calibration level at which no grasp of the object dropped
+    that the strongest level held (paired straight closes of the same grasp from the same start state), so the
+    table keeps strongest fixed's success on the calibration episodes while gripping as gently as they allow. An
+    object without a row gets `strongest`."""
+
+    level: Mapping[str, float]
+    strongest: float
+
+    def level_of(self, object_id) -> np.ndarray:
+        names = [o.decode() if isinstance(o, bytes) else str(o) for o in np.asarray(object_id).reshape(-1)]
+        return np.array([self.level.get(o, self.strongest) for o in names], dtype=np.float64)
+
+
+def fit_force_table(object_id, force, label) -> ForceTable:
+    """`ForceTable` from paired straight closes: object ids [E], the commanded levels [E, L] (N, the same per row)
+    and 0/1 lift labels [E, L], one row per grasp closed at every level."""
+    ids = np.asarray(object_id).reshape(-1)
+    f, y = np.asarray(force, dtype=np.float64), np.asarray(label).astype(bool)
+    if f.ndim != 2 or y.shape != f.shape or len(ids) != len(f) or not len(ids):
+        raise ValueError(f"fit_force_table: object_id [E], force and label [E, L] needed, got {ids.shape}, {f.shape}, "
+                         f"{y.shape}")
+    if not (f == f[:1]).all() or not (np.diff(f[0]) > 0).all():
+        raise ValueError(f"fit_force_table: every row needs the same ascending levels, got {np.unique(f, axis=0).tolist()}")
+    level = {}
+    for o in np.unique(ids):
+        rows = y[ids == o]
+        dropped = (rows[:, -1:] & ~rows).sum(0)  # per level: grasps the strongest level held that this one dropped
+        level[str(o)] = float(f[0][np.flatnonzero(dropped == 0)[0]])  # the strongest level never drops against itself
+    return ForceTable(level=level, strongest=float(f[0, -1]))
+
+
 def auroc(prob, label) -> float | None:
     """Mann–Whitney AUROC (ties count one half); None unless both classes are present."""
     p, y = np.asarray(prob, dtype=np.float64), np.asarray(label).astype(int)

@@ -10,6 +10,8 @@ through the same ``Preprocess`` as in training. A modality the model needs but t
 
 from __future__ import annotations
 
+import glob
+import json
 import pickle
 import zipfile
 from pathlib import Path
@@ -189,6 +191,71 @@ class EnsemblePredictor:
         return self.member_probabilities(batch).mean(0)
 
 
+def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
+    """The straight closes of deployable runs made with ``direct_levels=true`` (`pattern`: one
+    ``grasp_selection_deployable.json``, a glob, or a list of paths), known objects: {"object_id" [E], "force"
+    [E, L] (the commanded levels, N), "label" [E, L] (0/1: the planner's first grasp closed at that level from the
+    episode's start state and lifted, ``first_grasp_direct_labels``), "lever" [E] (that grasp's ``grasp_lever``, m;
+    NaN unless `lever`)}. What a force rule is calibrated on when it should grip the detector's grasps as the robot
+    will."""
+    if isinstance(pattern, (list, tuple)):
+        paths = [str(p) for p in pattern]
+    else:
+        paths = sorted(glob.glob(str(pattern))) or ([str(pattern)] if Path(pattern).is_file() else [])
+    if not paths or not all(p.endswith(".json") and Path(p).is_file() for p in paths):
+        raise ValueError(f"straight_closes: {str(pattern)!r} names no deployable run's JSON file (a "
+                         "grasp_selection_deployable.json, or a glob of them), got {paths}")
+    ids, force, label, arm, levels = [], [], [], [], set()
+    for path in paths:
+        result = json.loads(Path(path).read_text())
+        n_lv = len(result.get("hold_forces") or [])
+        eps = [(o, e) for o, d in ((result.get("splits") or {}).get("known") or {}).get("per_object", {}).items()
+               for e in d.get("episodes_detail") or []]  # fmt: skip
+        if not eps or not n_lv:
+            raise ValueError(f"straight_closes: {path} holds no known episodes with hold_forces (a deployable run's "
+                             "grasp_selection_deployable.json)")
+        levels.add(tuple(result["hold_forces"]))
+        for o, e in eps:
+            if "first_grasp_direct_labels" not in e or (lever and "grasp_lever" not in e):
+                need = "first_grasp_direct_labels (a direct_levels=true run)" + (" and grasp_lever" if lever else "")
+                raise ValueError(f"straight_closes: {path}: episode {e.get('seed')} of {o} lacks {need}")
+            ids.append(o)
+            force.append(e["hold_force"][:n_lv])
+            label.append(e["first_grasp_direct_labels"])
+            arm.append(e["grasp_lever"][0] if lever else np.nan)
+    if len(levels) > 1:
+        raise ValueError(f"straight_closes: the runs {paths} have different hold_forces {sorted(levels)}")
+    return {"object_id": np.array(ids), "force": np.array(force, dtype=np.float64),
+            "label": np.array(label, dtype=np.int64), "lever": np.array(arm, dtype=np.float64)}
+
+
+class ForceTablePredictor:
+    """`baselines.ForceTable` behind the predictor interface: P(success) = 1 from the object's table level up and 0
+    below it, so any gentle tau commands the table's level (an object without a row gets the strongest level).
+    Fitted on deployable runs' straight closes (`from_deployable`, `straight_closes`)."""
+
+    modalities: list[str] = []
+    needs = (keys.OBJECT_ID, keys.HOLD_FORCE)
+
+    def __init__(self, table):
+        self.table = table
+
+    @classmethod
+    def from_deployable(cls, pattern: str | Path | list) -> ForceTablePredictor:
+        from .baselines import fit_force_table
+
+        closes = straight_closes(pattern)
+        return cls(fit_force_table(closes["object_id"], closes["force"], closes["label"]))
+
+    def predict(self, batch: dict) -> np.ndarray:
+        """1.0 where the commanded force reaches the object's table level, else 0.0; float32 [B]."""
+        for k in self.needs:
+            if k not in batch:
+                raise KeyError(f"ForceTablePredictor needs {k!r} in the batch, got {sorted(batch)}")
+        level = self.table.level_of(batch[keys.OBJECT_ID])
+        return (np.asarray(batch[keys.HOLD_FORCE], dtype=np.float64).reshape(-1) >= level * (1 - 1e-6)).astype(np.float32)
+
+
 class ObjectForcePredictor:
     """`baselines.ObjectForceRule` behind the predictor interface: P(success) from each candidate's object id and
     commanded hold force (keys.OBJECT_ID, keys.HOLD_FORCE), no image -- what knowing the object gives grasp
@@ -231,6 +298,27 @@ class ObjectForcePredictor:
         return cls(fit_object_force_rule(known["object_id"].to_numpy(), cols[:, 0], known["label"].to_numpy(),
                                          lever=cols[:, 1] if lever else None))
 
+    @classmethod
+    def from_deployable(cls, pattern: str | Path | list, lever: bool = False) -> ObjectForcePredictor:
+        """The rule fitted on the robot's own path instead (`straight_closes`): each known episode of deployable
+        runs made with ``direct_levels=true`` gives one row per level -- the planner's first grasp closed at that
+        force from the start state and lifted, with that grasp's stored lever. A training dataset's grasps come
+        from another planner and noise; these are the detector's, as the robot will grip them."""
+        from .baselines import fit_object_force_rule
+
+        closes = straight_closes(pattern, lever=lever)
+        n_lv = closes["force"].shape[1]
+        return cls(fit_object_force_rule(np.repeat(closes["object_id"], n_lv), closes["force"].reshape(-1),
+                                         closes["label"].reshape(-1),
+                                         lever=np.repeat(closes["lever"], n_lv) if lever else None))
+
+    @classmethod
+    def fit(cls, source: str | Path, lever: bool = False) -> ObjectForcePredictor:
+        """`from_deployable` when `source` names JSON (a file or a glob ending in .json), else `from_dataset`."""
+        if str(source).endswith(".json"):
+            return cls.from_deployable(source, lever=lever)
+        return cls.from_dataset(source, lever=lever)
+
     @property
     def needs(self) -> tuple[str, ...]:
         return (keys.OBJECT_ID, keys.HOLD_FORCE) + ((keys.GRASP_LEVER,) if self.rule.lever is not None else ())
@@ -242,6 +330,17 @@ class ObjectForcePredictor:
                 raise KeyError(f"ObjectForcePredictor needs {k!r} in the batch, got {sorted(batch)}")
         lever = batch[keys.GRASP_LEVER] if self.rule.lever is not None else None
         return self.rule.probability(batch[keys.OBJECT_ID], batch[keys.HOLD_FORCE], lever).astype(np.float32)
+
+
+def force_rule(name: str, source: str | Path):
+    """The force rule `name` (grasp_selection.config.FORCE_RULES) fitted on `source`: object_force / object_lever
+    (`ObjectForcePredictor.fit`: a dataset folder, or deployable runs' JSON) or force_table (`ForceTablePredictor`:
+    deployable runs' JSON only)."""
+    if name == "force_table":
+        return ForceTablePredictor.from_deployable(source)
+    if name in ("object_force", "object_lever"):
+        return ObjectForcePredictor.fit(source, lever=name == "object_lever")
+    raise ValueError(f"force_rule: unknown rule {name!r} (object_force, object_lever or force_table)")
 
 
 class ProductPredictor:

@@ -39,7 +39,7 @@ from maniskill_tactile.grasp_selection.online import evaluate_selection
 from maniskill_tactile.grasp_selection.results import gentle_summary, object_gain_interval, replay, replayable
 from maniskill_tactile.grasp_selection.rule import also_chooses
 
-from .predictor import EnsemblePredictor, GraspStabilityPredictor, ObjectForcePredictor, ProductPredictor
+from .predictor import EnsemblePredictor, GraspStabilityPredictor, ProductPredictor, force_rule
 
 log = logging.getLogger(__name__)
 
@@ -78,12 +78,11 @@ def run(cfg: SelectionConfig) -> dict:
         cfg.episode = dataset_episode(cfg.dataset)
     recorder = CandidateRecorder(cfg.record) if cfg.record else None
     if cfg.baseline:
-        predictor = ObjectForcePredictor.from_dataset(cfg.dataset, lever=cfg.baseline == "object_lever")
+        predictor = force_rule(cfg.baseline, cfg.rule_source or cfg.dataset)
     else:
         predictor = load_predictor(cfg.checkpoint, cfg.device)
     if cfg.prior:  # the checkpoint's P times the per-object force rule's
-        rule = ObjectForcePredictor.from_dataset(cfg.dataset, lever=cfg.prior == "object_lever")
-        predictor = ProductPredictor([predictor, rule])
+        predictor = ProductPredictor([predictor, force_rule(cfg.prior, cfg.rule_source or cfg.dataset)])
     env_kwargs = OmegaConf.to_container(OmegaConf.create(cfg.env)) if cfg.env else {}
 
     def env_for(object_id: str):

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from lightning_module.predictor import EnsemblePredictor, ObjectForcePredictor, ProductPredictor
+from lightning_module.predictor import EnsemblePredictor, ObjectForcePredictor, ProductPredictor, force_rule
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
 from maniskill_tactile.dataset.shards import ShardReader
@@ -45,25 +45,34 @@ TAUS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
 
 def load(spec: str, loaded: dict | None = None):
     """NAME=PATH -> (name, predictor): PATH a folder of runs (every */checkpoints/model.ckpt, ensembled); for
-    the name object_force (object_lever: with the grasp-lever term), the dataset the per-object force rule is
-    fitted on; or A*B, the product of the
-    predictors named A and B earlier (`ProductPredictor`, select_grasps' prior=object_force)."""
+    a force rule's name (object_force, object_lever, force_table; tagged too, object_force@TAG), what it is fitted
+    on (`force_rule`: a dataset, or deployable runs' JSON); or A*B,
+    the product of the predictors named A and B earlier (`ProductPredictor`, select_grasps' prior=object_force)."""
     name, _, path = spec.partition("=")
     if not path:
         raise SystemExit(f"--predictor expects NAME=PATH, got {spec!r}")
     loaded = loaded or {}
+    rule = force_rule_name(name)
+    if rule:  # before A*B: a force rule's SOURCE may be a glob
+        return name, force_rule(rule, path)
     if "*" in path:
         parts = path.split("*")
         missing = [p for p in parts if p not in loaded]
         if missing:
             raise SystemExit(f"--predictor {spec}: {missing} not named by an earlier --predictor (have {sorted(loaded)})")
         return name, ProductPredictor([loaded[p] for p in parts])
-    if name in FORCE_RULES:
-        return name, ObjectForcePredictor.from_dataset(path, lever=name == "object_lever")
     ckpts = sorted(Path(path).glob("*/checkpoints/model.ckpt"))
     if not ckpts:
         raise SystemExit(f"--predictor {spec}: no */checkpoints/model.ckpt under {path}")
     return name, EnsemblePredictor.from_checkpoints(ckpts, device="cpu")
+
+
+def force_rule_name(name: str) -> str | None:
+    """The force rule a predictor name asks for (config.FORCE_RULES: object_force, object_lever, force_table),
+    optionally tagged (``object_force@dep``, to replay one rule fitted on two sources side by side); None for any
+    other name."""
+    rule = name.partition("@")[0]
+    return rule if rule in FORCE_RULES else None
 
 
 def needs(predictor) -> set[str]:
@@ -97,7 +106,7 @@ def rule_probability(rule, object_id: str, episode: dict) -> np.ndarray:
     stored of them: the object, the commanded hold force and, for the lever term, ``grasp_lever``."""
     n = len(episode["hold_force"])
     batch = {keys.OBJECT_ID: np.array([object_id] * n, dtype=object), keys.HOLD_FORCE: np.array(episode["hold_force"])}
-    if rule.rule.lever is not None:
+    if keys.GRASP_LEVER in rule.needs:
         if "grasp_lever" not in episode:
             raise ValueError("the run stored no grasp_lever per capture (written before it existed): an "
                              "object_lever rule cannot be replayed on it")
@@ -180,6 +189,42 @@ def pooled(results: list[dict]) -> dict:
     return out
 
 
+def leave_one_run_out(paths: list[Path], rule: str, taus=TAUS, split: str = "known") -> dict:
+    """Choosing tau for a force rule fitted on deployable runs' straight closes, without testing on its own fit:
+    each run replayed (closing straight at the rule's force) with the rule `rule` (object_force or object_lever)
+    fitted on every other run. {"runs": {path: {tau: (success, force, gain, low, high)}}, "strongest": pooled
+    strongest fixed success, "pooled": {tau: (success, mean force)}, episode-weighted over the held-out runs}."""
+    if len(paths) < 2:
+        raise ValueError("--leave-one-out needs at least two --deployable runs")
+    name = f"{rule}, direct close"
+    per_run, n, strongest = {}, [], []
+    for i, path in enumerate(paths):
+        others = [str(p) for j, p in enumerate(paths) if j != i]
+        fitted = ObjectForcePredictor.from_deployable(others, lever=rule == "object_lever")
+        replayed = replay_deployable(json.loads(Path(path).read_text()), taus, rules={rule: fitted})
+        if split not in replayed or name not in replayed[split]["rules"]:
+            raise ValueError(f"{path}: no {split} episodes closed straight at each level (a direct_levels=true run)")
+        per_run[str(path)] = replayed[split]["rules"][name]
+        n.append(replayed[split]["episodes"])
+        strongest.append(replayed[split]["strongest"])
+    w = np.array(n) / sum(n)
+    pooled_cells = {t: (float(sum(wi * c[t][0] for wi, c in zip(w, per_run.values(), strict=True))),
+                        float(sum(wi * c[t][1] for wi, c in zip(w, per_run.values(), strict=True)))) for t in taus}
+    return {"runs": per_run, "strongest": float(np.dot(w, strongest)), "pooled": pooled_cells, "episodes": sum(n)}
+
+
+def print_leave_one_run_out(paths: list[Path], rule: str) -> None:
+    out = leave_one_run_out(paths, rule)
+    print(f"{rule} fitted on the other runs' straight closes, replayed closing straight on each held-out run "
+          f"({out['episodes']} known episodes; strongest fixed {out['strongest']:.3f})")
+    for path, cells in out["runs"].items():
+        print(f"  {path}: " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * c[2]:+.1f})"
+                                        for t, c in cells.items()))
+    print("  pooled: " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * (c[0] - out['strongest']):+.1f})"
+                                    for t, c in out["pooled"].items()))
+    print("  (success at mean commanded force; in brackets pp vs strongest fixed on the same episodes)")
+
+
 def print_deployable(path, result: dict | None = None, rules: dict | None = None) -> None:
     result = json.loads(Path(path).read_text()) if result is None else result
     print(f"{path}: objective={result.get('objective')} tau={result.get('tau')}, levels {result.get('hold_forces')} N")
@@ -194,6 +239,8 @@ def print_deployable(path, result: dict | None = None, rules: dict | None = None
               + (f"; over straight closes at each level {r['direct_oracle']:.3f}, gentlest {r['direct_gentlest']:.2f} N"
                  if "direct_oracle" in r else ""))
         for name, cells in r["rules"].items():
+            if len(set(cells.values())) == 1:  # a rule that ignores tau (a force table): one cell
+                cells = {"any": next(iter(cells.values()))}
             print(f"    {name:14s} " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * c[2]:+.1f} "
                                                   f"[{100 * c[3]:+.1f}, {100 * c[4]:+.1f}])" for t, c in cells.items()))
     print("  (success at mean commanded force; in brackets pp vs strongest fixed, 95 % interval resampling objects)")
@@ -210,18 +257,35 @@ def main(argv=None) -> int:
                     help="a deployable run's grasp_selection_deployable.json instead (repeatable; no --predictor)")
     ap.add_argument("--pool", action="store_true", help="with several --deployable: one replay of all their episodes")
     ap.add_argument("--rule", action="append", default=[],
-                    help="with --deployable: object_force=DATA or object_lever=DATA, a force rule fitted on DATA and "
-                         "replayed from each capture's stored object, force and lever (repeatable)")
+                    help="with --deployable: RULE=SOURCE, RULE one of object_force, object_lever, force_table (a "
+                         "tag after @ tells two apart: object_force@dep=...), fitted on SOURCE -- a dataset folder, or "
+                         "deployable runs' JSON (a glob; their straight closes, lightning_module.predictor."
+                         "straight_closes; force_table needs these) -- and replayed from each capture's stored object, "
+                         "force and lever (repeatable); a force table commands its level at every tau")
+    ap.add_argument("--leave-one-out", choices=FORCE_RULES, default=None,
+                    help="with several direct_levels=true --deployable runs: replay each, closing straight, with "
+                         "this force rule fitted on the other runs' straight closes (to choose its tau)")
     args = ap.parse_args(argv)
+    if args.leave_one_out:
+        if args.rule or args.pool:
+            ap.error("--leave-one-out fits its own rule on the runs: no --rule or --pool")
+        try:
+            print_leave_one_run_out(args.deployable, args.leave_one_out)
+        except ValueError as e:
+            raise SystemExit(str(e)) from None
+        return 0
     if args.rule and not args.deployable:
         ap.error("--rule replays on --deployable runs; on a candidate recording use --predictor")
     if args.deployable:
         rules = {}
         for spec in args.rule:
             name, path = spec.partition("=")[::2]
-            if name not in FORCE_RULES or not path:
-                ap.error(f"--rule expects object_force=DATA or object_lever=DATA, got {spec!r}")
-            rules[name] = load(spec)[1]
+            if not force_rule_name(name) or not path:
+                ap.error(f"--rule expects RULE[@TAG]=SOURCE, RULE one of {FORCE_RULES}, got {spec!r}")
+            try:
+                rules[name] = load(spec)[1]
+            except ValueError as e:
+                raise SystemExit(f"--rule {spec}: {e}") from None
         if not args.pool:
             for path in args.deployable:
                 print_deployable(path, rules=rules)

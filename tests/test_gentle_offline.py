@@ -100,3 +100,77 @@ def test_a_rule_also_replays_closing_straight_at_its_force_where_the_run_closed_
     assert r["rules"]["object_force"][0.8][:3] == (0.0, pytest.approx(2.0), -1.0)  # squeezed to 2 N: drops
     assert r["rules"]["object_force, direct close"][0.8][:3] == (1.0, pytest.approx(2.0), 0.0)  # closed at 2 N
     assert (r["direct_oracle"], r["direct_gentlest"]) == (1.0, pytest.approx(2.0)) and r["gentlest"] == 4.0
+
+
+def _direct_run(tmp_path, name, per_object):
+    """A direct_levels=true deployable run's JSON: {object: [straight-close labels per level, ...]}."""
+    import json
+
+    def ep(labels):
+        return {**_episode(labels, [0.0] * 3, labels[-1]), "first_grasp_direct_labels": labels, "grasp_lever": [0.0] * 6}
+
+    result = {"hold_forces": LEVELS, "splits": {"known": {"per_object": {
+        o: {"episodes_detail": [ep(x) for x in eps]} for o, eps in per_object.items()}}}}  # fmt: skip
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps(result))
+    return path
+
+
+def test_the_force_table_takes_each_objects_lowest_level_that_never_dropped_what_the_strongest_held():
+    from lightning_module.baselines import fit_force_table
+
+    ids = ["a", "a", "b", "b", "c"]
+    labels = [[0, 1, 1], [1, 1, 1],  # a: every grasp held from 2 N
+              [0, 1, 1], [0, 0, 1],  # b: one grasp held at 4 N only, so 2 N would lose it
+              [1, 0, 0]]  # c: the strongest level dropped it; a lower one that holds is no loss against it
+    table = fit_force_table(ids, [LEVELS] * 5, labels)
+    assert table.level == {"a": 2.0, "b": 4.0, "c": 1.0} and table.strongest == 4.0
+    assert table.level_of(["b", "unseen", b"a"]).tolist() == [4.0, 4.0, 2.0]  # no row: the strongest level
+    with pytest.raises(ValueError, match="ascending"):
+        fit_force_table(["a"], [[2.0, 1.0, 4.0]], [[1, 1, 1]])
+    with pytest.raises(ValueError, match=r"\[E, L\]"):
+        fit_force_table(["a", "b"], [LEVELS], [[1, 1, 1]])
+
+
+def test_rules_fit_on_deployable_straight_closes_and_replay_from_the_command_line(tmp_path, capsys):
+    from lightning_module.predictor import ForceTablePredictor, ObjectForcePredictor, straight_closes
+    from maniskill_tactile import keys
+
+    one = _direct_run(tmp_path, "one", {"a": [[0, 1, 1], [0, 1, 1]], "b": [[0, 0, 1]]})
+    two = _direct_run(tmp_path, "two", {"a": [[0, 1, 1]], "b": [[0, 1, 1]]})
+    closes = straight_closes(str(tmp_path / "*.json"))
+    assert closes["object_id"].tolist() == ["a", "a", "b", "a", "b"] and closes["label"].shape == (5, 3)
+    assert closes["force"].tolist() == [LEVELS] * 5
+    table = ForceTablePredictor.from_deployable([one, two])
+    assert table.table.level == {"a": 2.0, "b": 4.0}
+    batch = {keys.OBJECT_ID: ["a", "a", "b", "z"], keys.HOLD_FORCE: [1.0, 2.0, 2.0, 4.0]}
+    assert table.predict(batch).tolist() == [0.0, 1.0, 0.0, 1.0]
+    rule = ObjectForcePredictor.from_deployable(str(one))  # the logistic fit: a holds from 2 N, b only at 4 N
+    p = rule.predict({keys.OBJECT_ID: ["a", "a", "b"], keys.HOLD_FORCE: [1.0, 4.0, 1.0]})
+    assert p[1] > 0.5 > p[0] and p[2] < 0.5
+    with pytest.raises(ValueError, match="names no deployable run's JSON"):
+        straight_closes(str(tmp_path))
+    old = tmp_path / "old.json"
+    old.write_text(__import__("json").dumps({"hold_forces": LEVELS, "splits": {"known": {"per_object": {
+        "a": {"episodes_detail": [_episode([0, 1, 1], [0.0] * 3, 1)]}}}}}))  # fmt: skip
+    with pytest.raises(ValueError, match="first_grasp_direct_labels"):
+        straight_closes(old)
+
+    assert go.main(["--deployable", str(two), "--rule", f"force_table={one}"]) == 0
+    out = capsys.readouterr().out
+    # closing straight at the table's levels (a 2 N, b 4 N) holds both of run two's grasps at 3 N mean
+    assert "force_table, direct close tau any: 1.000 at 3.00 N (+0.0" in out
+    assert go.main(["--leave-one-out", "object_force", "--deployable", str(one), "--deployable", str(two)]) == 0
+    assert "pooled: tau 0.4" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        go.main(["--deployable", str(two), "--rule", "object_guess=x"])
+
+
+def test_a_force_table_needs_deployable_runs_to_fit_on():
+    from maniskill_tactile.grasp_selection.config import SelectionConfig
+
+    with pytest.raises(ValueError, match="rule_source"):
+        SelectionConfig(baseline="force_table", dataset="d")
+    with pytest.raises(ValueError, match="fits baseline= or prior="):
+        SelectionConfig(checkpoint="m.ckpt", rule_source="r/*.json")
+    assert SelectionConfig(baseline="force_table", dataset="d", rule_source="r/*.json").rule_source == "r/*.json"

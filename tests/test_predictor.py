@@ -137,7 +137,7 @@ def test_object_force_predictor_fits_a_datasets_known_rows_and_reads_id_and_comm
         pred.predict({keys.OBJECT_ID: ids})
     # the baseline replaces a checkpoint and needs the dataset it is fitted on
     SelectionConfig(baseline="object_force", dataset=str(root))
-    with pytest.raises(ValueError, match="give a dataset and no checkpoint"):
+    with pytest.raises(ValueError, match="give one of them and no checkpoint"):
         SelectionConfig(baseline="object_force", checkpoint="x.ckpt", dataset=str(root))
     with pytest.raises(ValueError, match="baseline must be one of"):
         SelectionConfig(baseline="mass", dataset=str(root))
@@ -192,7 +192,7 @@ def test_product_predictor_multiplies_its_factors_and_reads_all_their_inputs(tmp
     # select_grasps' prior= multiplies a checkpoint by the rule fitted on dataset=: both are needed
     SelectionConfig(prior="object_force", checkpoint="x.ckpt", dataset=str(root))
     for bad in ({"dataset": str(root)}, {"checkpoint": "x.ckpt"}):
-        with pytest.raises(ValueError, match="give both"):
+        with pytest.raises(ValueError, match="give a checkpoint and one of them"):
             SelectionConfig(prior="object_force", **bad)
     with pytest.raises(ValueError, match="prior must be one of"):
         SelectionConfig(prior="mass", checkpoint="x.ckpt", dataset=str(root))

@@ -22,7 +22,7 @@ from .rule import check_skip_reasons
 SPLITS = ("known", "unknown")
 CANDIDATE_SOURCES = ("perturb", "detector")
 PROTOCOLS = ("restore", "deployable")
-FORCE_RULES = ("object_force", "object_lever")  # the per-object force rule, and with the grasp's lever term
+FORCE_RULES = ("object_force", "object_lever", "force_table")  # per-object force rule, with the lever, and a table
 BASELINES = (None, *FORCE_RULES)
 PRIORS = (None, *FORCE_RULES)
 OBJECTIVES = ("likely", "gentle", "first_sure", "first_valid_gentle")
@@ -38,7 +38,8 @@ class SelectionConfig:
     """CLI: instead of a checkpoint, "object_force": the per-object force rule fitted on `dataset`'s known rows
     (`lightning_module.baselines.ObjectForceRule`: P from the object id and the commanded hold force alone);
     "object_lever": the same rule with a term for the grasp's lever (`keys.GRASP_LEVER`: how far the object's
-    visible centroid in the planner's overhead image lies from the closing axis), which `dataset` must have."""
+    visible centroid in the planner's overhead image lies from the closing axis), which `dataset` must have;
+    "force_table": one level per object (`lightning_module.baselines.ForceTable`, fitted on `rule_source`)."""
     prior: str | None = None
     """CLI: with a checkpoint, "object_force" (or "object_lever", see `baseline`): its P(success) times the
     per-object force rule's, fitted on `dataset`
@@ -46,6 +47,12 @@ class SelectionConfig:
     be one this object holds at."""
     dataset: str | None = None
     """CLI: a dataset folder; objects, scales and known/unknown splits come from its index.csv."""
+    rule_source: str | None = None
+    """CLI: what `baseline` / `prior` is fitted on instead of `dataset`: deployable runs made with
+    ``direct_levels=true`` (a glob of their ``grasp_selection_deployable.json``), whose straight closes of the
+    detector's first grasp at each level calibrate the rule on the robot's own grasps
+    (`lightning_module.predictor.straight_closes`). "force_table" (the lowest level per object at which no
+    calibration grasp dropped that the strongest level held) is fitted only on these."""
     objects: list[str] = field(default_factory=list)
     """CLI: known objects (when no dataset)."""
     unknown: list[str] = field(default_factory=list)
@@ -133,14 +140,20 @@ class SelectionConfig:
         check_skip_reasons(self.skip_reasons)
         if self.baseline not in BASELINES:
             raise ValueError(f"SelectionConfig.baseline must be one of {BASELINES}, got {self.baseline!r}")
-        if self.baseline and (self.checkpoint is not None or not self.dataset):
-            raise ValueError(f"SelectionConfig.baseline={self.baseline!r} is fitted on dataset= and replaces "
-                             "checkpoint=: give a dataset and no checkpoint")
+        if self.baseline and (self.checkpoint is not None or not (self.dataset or self.rule_source)):
+            raise ValueError(f"SelectionConfig.baseline={self.baseline!r} is fitted on dataset= (or rule_source=) "
+                             "and replaces checkpoint=: give one of them and no checkpoint")
         if self.prior not in PRIORS:
             raise ValueError(f"SelectionConfig.prior must be one of {PRIORS}, got {self.prior!r}")
-        if self.prior and (self.checkpoint is None or not self.dataset):
+        if self.prior and (self.checkpoint is None or not (self.dataset or self.rule_source)):
             raise ValueError(f"SelectionConfig.prior={self.prior!r} multiplies checkpoint='s P(success) and is fitted "
-                             "on dataset=: give both (baseline= is the rule alone)")
+                             "on dataset= (or rule_source=): give a checkpoint and one of them (baseline= is the rule "
+                             "alone)")
+        if "force_table" in (self.baseline, self.prior) and not str(self.rule_source or "").endswith(".json"):
+            raise ValueError("SelectionConfig: force_table is fitted on deployable runs' straight closes: give "
+                             f"rule_source=RUN/grasp_selection_deployable.json (or a glob of them), got {self.rule_source!r}")
+        if self.rule_source and not (self.baseline or self.prior):
+            raise ValueError(f"SelectionConfig.rule_source={self.rule_source!r} fits baseline= or prior=: give one")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"SelectionConfig.objective must be one of {OBJECTIVES}, got {self.objective!r}")
         if self.objective in ("gentle", "first_valid_gentle") and not self.hold_forces:
