@@ -204,7 +204,7 @@ def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
         paths = sorted(glob.glob(str(pattern))) or ([str(pattern)] if Path(pattern).is_file() else [])
     if not paths or not all(p.endswith(".json") and Path(p).is_file() for p in paths):
         raise ValueError(f"straight_closes: {str(pattern)!r} names no deployable run's JSON file (a "
-                         "grasp_selection_deployable.json, or a glob of them), got {paths}")
+                         f"grasp_selection_deployable.json, or a glob of them), got {paths}")
     ids, force, label, arm, levels = [], [], [], [], set()
     for path in paths:
         result = json.loads(Path(path).read_text())
@@ -313,9 +313,10 @@ class ObjectForcePredictor:
                                          lever=np.repeat(closes["lever"], n_lv) if lever else None))
 
     @classmethod
-    def fit(cls, source: str | Path, lever: bool = False) -> ObjectForcePredictor:
-        """`from_deployable` when `source` names JSON (a file or a glob ending in .json), else `from_dataset`."""
-        if str(source).endswith(".json"):
+    def fit(cls, source: str | Path | list, lever: bool = False) -> ObjectForcePredictor:
+        """`from_deployable` when `source` names JSON (a file, a glob ending in .json, or a list of paths), else
+        `from_dataset`."""
+        if isinstance(source, (list, tuple)) or str(source).endswith(".json"):
             return cls.from_deployable(source, lever=lever)
         return cls.from_dataset(source, lever=lever)
 
@@ -332,7 +333,7 @@ class ObjectForcePredictor:
         return self.rule.probability(batch[keys.OBJECT_ID], batch[keys.HOLD_FORCE], lever).astype(np.float32)
 
 
-def force_rule(name: str, source: str | Path):
+def force_rule(name: str, source: str | Path | list):
     """The force rule `name` (grasp_selection.config.FORCE_RULES) fitted on `source`: object_force / object_lever
     (`ObjectForcePredictor.fit`: a dataset folder, or deployable runs' JSON) or force_table (`ForceTablePredictor`:
     deployable runs' JSON only)."""

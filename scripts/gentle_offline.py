@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from lightning_module.predictor import EnsemblePredictor, ObjectForcePredictor, ProductPredictor, force_rule
+from lightning_module.predictor import EnsemblePredictor, ProductPredictor, force_rule
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
 from maniskill_tactile.dataset.shards import ShardReader
@@ -102,7 +102,7 @@ def episodes(root: Path, predictors: dict, levels: int):
 
 
 def rule_probability(rule, object_id: str, episode: dict) -> np.ndarray:
-    """A force rule's (`ObjectForcePredictor`) P for each of a deployable episode's captures, from what the run
+    """A force rule's (`force_rule`) P for each of a deployable episode's captures, from what the run
     stored of them: the object, the commanded hold force and, for the lever term, ``grasp_lever``."""
     n = len(episode["hold_force"])
     batch = {keys.OBJECT_ID: np.array([object_id] * n, dtype=object), keys.HOLD_FORCE: np.array(episode["hold_force"])}
@@ -119,7 +119,7 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dic
     force, gain vs strongest fixed, low, high)}}}}: the any-grasp force rule replayed at each tau on a deployable
     run's episodes. Their first grasp was lifted from every capture of its squeeze test (``first_grasp_level_labels``),
     so the rule's outcome at any tau is known; the run's predictor is replayed, for a ``prior=`` run each factor
-    alone (``factor_probability``), and each of `rules` ({name: `ObjectForcePredictor`}, scored here from the
+    alone (``factor_probability``), and each of `rules` ({name: a `force_rule`}, scored here from the
     stored object, forces and levers). Gains carry the object-resampled 95 % interval."""
     n_lv = len(result.get("hold_forces") or [])
     out = {}
@@ -191,8 +191,8 @@ def pooled(results: list[dict]) -> dict:
 
 def leave_one_run_out(paths: list[Path], rule: str, taus=TAUS, split: str = "known") -> dict:
     """Choosing tau for a force rule fitted on deployable runs' straight closes, without testing on its own fit:
-    each run replayed (closing straight at the rule's force) with the rule `rule` (object_force or object_lever)
-    fitted on every other run. {"runs": {path: {tau: (success, force, gain, low, high)}}, "strongest": pooled
+    each run replayed (closing straight at the rule's force) with the rule `rule` (config.FORCE_RULES) fitted on
+    every other run's straight closes. {"runs": {path: {tau: (success, force, gain, low, high)}}, "strongest": pooled
     strongest fixed success, "pooled": {tau: (success, mean force)}, episode-weighted over the held-out runs}."""
     if len(paths) < 2:
         raise ValueError("--leave-one-out needs at least two --deployable runs")
@@ -200,7 +200,7 @@ def leave_one_run_out(paths: list[Path], rule: str, taus=TAUS, split: str = "kno
     per_run, n, strongest = {}, [], []
     for i, path in enumerate(paths):
         others = [str(p) for j, p in enumerate(paths) if j != i]
-        fitted = ObjectForcePredictor.from_deployable(others, lever=rule == "object_lever")
+        fitted = force_rule(rule, others)
         replayed = replay_deployable(json.loads(Path(path).read_text()), taus, rules={rule: fitted})
         if split not in replayed or name not in replayed[split]["rules"]:
             raise ValueError(f"{path}: no {split} episodes closed straight at each level (a direct_levels=true run)")
@@ -213,15 +213,20 @@ def leave_one_run_out(paths: list[Path], rule: str, taus=TAUS, split: str = "kno
     return {"runs": per_run, "strongest": float(np.dot(w, strongest)), "pooled": pooled_cells, "episodes": sum(n)}
 
 
+def one_cell_if_tau_free(cells: dict) -> dict:
+    """{tau: cell} -> {"any": cell} when every tau gives the same cell (a rule that ignores tau: a force table)."""
+    return {"any": next(iter(cells.values()))} if len(set(cells.values())) == 1 else cells
+
+
 def print_leave_one_run_out(paths: list[Path], rule: str) -> None:
     out = leave_one_run_out(paths, rule)
     print(f"{rule} fitted on the other runs' straight closes, replayed closing straight on each held-out run "
           f"({out['episodes']} known episodes; strongest fixed {out['strongest']:.3f})")
     for path, cells in out["runs"].items():
         print(f"  {path}: " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * c[2]:+.1f})"
-                                        for t, c in cells.items()))
+                                        for t, c in one_cell_if_tau_free(cells).items()))
     print("  pooled: " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * (c[0] - out['strongest']):+.1f})"
-                                    for t, c in out["pooled"].items()))
+                                    for t, c in one_cell_if_tau_free(out["pooled"]).items()))
     print("  (success at mean commanded force; in brackets pp vs strongest fixed on the same episodes)")
 
 
@@ -239,8 +244,7 @@ def print_deployable(path, result: dict | None = None, rules: dict | None = None
               + (f"; over straight closes at each level {r['direct_oracle']:.3f}, gentlest {r['direct_gentlest']:.2f} N"
                  if "direct_oracle" in r else ""))
         for name, cells in r["rules"].items():
-            if len(set(cells.values())) == 1:  # a rule that ignores tau (a force table): one cell
-                cells = {"any": next(iter(cells.values()))}
+            cells = one_cell_if_tau_free(cells)
             print(f"    {name:14s} " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * c[2]:+.1f} "
                                                   f"[{100 * c[3]:+.1f}, {100 * c[4]:+.1f}])" for t, c in cells.items()))
     print("  (success at mean commanded force; in brackets pp vs strongest fixed, 95 % interval resampling objects)")

@@ -162,6 +162,10 @@ def test_rules_fit_on_deployable_straight_closes_and_replay_from_the_command_lin
     assert "force_table, direct close tau any: 1.000 at 3.00 N (+0.0" in out
     assert go.main(["--leave-one-out", "object_force", "--deployable", str(one), "--deployable", str(two)]) == 0
     assert "pooled: tau 0.4" in capsys.readouterr().out
+    # the table left out: run one's fit (a 2 N, b 4 N) holds both of run two's grasps; run two's (a, b 2 N) drops b
+    assert go.main(["--leave-one-out", "force_table", "--deployable", str(one), "--deployable", str(two)]) == 0
+    out = capsys.readouterr().out
+    assert f"{two}: tau any: 1.000 at 3.00 N (+0.0)" in out and f"{one}: tau any: 0.667 at 2.00 N (-33.3)" in out
     with pytest.raises(SystemExit):
         go.main(["--deployable", str(two), "--rule", "object_guess=x"])
 
