@@ -110,6 +110,11 @@ def fit_mass_rule(counts: TrainCounts, mass: Mapping[str, float]) -> MassRule:
     return MassRule(threshold=best[1], light_succeeds=best[2], train_acc=best[0] / int(fail.sum() + succ.sum()))
 
 
+def object_names(object_id) -> list[str]:
+    """Object ids as str, one per row (HDF5 strings read back as bytes)."""
+    return [o.decode() if isinstance(o, bytes) else str(o) for o in np.asarray(object_id).reshape(-1)]
+
+
 @dataclass(frozen=True)
 class ObjectForceRule:
     """P(success) = sigmoid(a + b ln F) of the commanded hold force F (N), one (a, b) per training object, fitted on
@@ -130,7 +135,7 @@ class ObjectForceRule:
         ids = np.asarray(object_id).reshape(-1)
         if len(ids) != len(f) or not (f > 0).all():
             raise ValueError(f"ObjectForceRule: one force > 0 N per object id, got {len(f)} forces for {len(ids)} ids")
-        names = [o.decode() if isinstance(o, bytes) else str(o) for o in ids]  # HDF5 strings read back as bytes
+        names = object_names(ids)
         ab = np.array([self.coef.get(o, self.pooled) for o in names], dtype=np.float64).reshape(-1, 2)
         logit = ab[:, 0] + ab[:, 1] * np.log(f)
         if self.lever is not None:
@@ -207,8 +212,7 @@ class ForceTable:
     strongest: float
 
     def level_of(self, object_id) -> np.ndarray:
-        names = [o.decode() if isinstance(o, bytes) else str(o) for o in np.asarray(object_id).reshape(-1)]
-        return np.array([self.level.get(o, self.strongest) for o in names], dtype=np.float64)
+        return np.array([self.level.get(o, self.strongest) for o in object_names(object_id)], dtype=np.float64)
 
 
 def fit_force_table(object_id, force, label) -> ForceTable:

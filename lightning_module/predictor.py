@@ -229,6 +229,13 @@ def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
             "label": np.array(label, dtype=np.int64), "lever": np.array(arm, dtype=np.float64)}
 
 
+def _require(predictor, batch: dict) -> None:
+    """KeyError naming the first of a force rule's `needs` that the batch lacks."""
+    for k in predictor.needs:
+        if k not in batch:
+            raise KeyError(f"{type(predictor).__name__} needs {k!r} in the batch, got {sorted(batch)}")
+
+
 class ForceTablePredictor:
     """`baselines.ForceTable` behind the predictor interface: P(success) = 1 from the object's table level up and 0
     below it, so any gentle tau commands the table's level (an object without a row gets the strongest level).
@@ -249,9 +256,7 @@ class ForceTablePredictor:
 
     def predict(self, batch: dict) -> np.ndarray:
         """1.0 where the commanded force reaches the object's table level, else 0.0; float32 [B]."""
-        for k in self.needs:
-            if k not in batch:
-                raise KeyError(f"ForceTablePredictor needs {k!r} in the batch, got {sorted(batch)}")
+        _require(self, batch)
         level = self.table.level_of(batch[keys.OBJECT_ID])
         return (np.asarray(batch[keys.HOLD_FORCE], dtype=np.float64).reshape(-1) >= level * (1 - 1e-6)).astype(np.float32)
 
@@ -326,9 +331,7 @@ class ObjectForcePredictor:
 
     def predict(self, batch: dict) -> np.ndarray:
         """Success probabilities, float32 [B]."""
-        for k in self.needs:
-            if k not in batch:
-                raise KeyError(f"ObjectForcePredictor needs {k!r} in the batch, got {sorted(batch)}")
+        _require(self, batch)
         lever = batch[keys.GRASP_LEVER] if self.rule.lever is not None else None
         return self.rule.probability(batch[keys.OBJECT_ID], batch[keys.HOLD_FORCE], lever).astype(np.float32)
 

@@ -33,7 +33,7 @@ from maniskill_tactile.dataset.candidates import CandidateRecorder
 from maniskill_tactile.dataset.card import collection_config
 from maniskill_tactile.dataset.index import objects_by_split, read_index
 from maniskill_tactile.envs.factory import make_env
-from maniskill_tactile.grasp_selection.config import SelectionConfig
+from maniskill_tactile.grasp_selection.config import FORCE_RULES, SelectionConfig
 from maniskill_tactile.grasp_selection.deployable import arms_of, evaluate_deployable
 from maniskill_tactile.grasp_selection.online import evaluate_selection
 from maniskill_tactile.grasp_selection.results import gentle_summary, object_gain_interval, replay, replayable
@@ -58,7 +58,7 @@ def load_predictor(checkpoint: Any, device: str | None = None):
 def run(cfg: SelectionConfig) -> dict:
     if cfg.checkpoint is None and not cfg.baseline:
         raise ValueError("select_grasps: checkpoint= is required (a checkpoints/model.ckpt, or a list of them), "
-                         "or baseline=object_force (or object_lever)")
+                         f"or baseline= one of the force rules {FORCE_RULES}")
     if cfg.torch_threads:
         torch.set_num_threads(int(cfg.torch_threads))
     if cfg.dataset:
