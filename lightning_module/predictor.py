@@ -193,20 +193,20 @@ class EnsemblePredictor:
 
 def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
     """The straight closes of deployable runs made with ``direct_levels=true`` (`pattern`: one
-    ``grasp_selection_deployable.json``, a glob, or a list of paths), known objects: {"object_id" [E], "force"
+    ``grasp_selection_deployable.json``, a glob, globs joined by commas, or a list of paths), known objects: {"object_id" [E], "force"
     [E, L] (the commanded levels, N), "label" [E, L] (0/1: the planner's first grasp closed at that level from the
     episode's start state and lifted, ``first_grasp_direct_labels``), "lever" [E] (that grasp's ``grasp_lever``, m;
     NaN unless `lever`)}. What a force rule is calibrated on when it should grip the detector's grasps as the robot
-    will."""
+    will. An episode met twice (a run named twice, or its copies in runs/ and docs/) raises."""
     if isinstance(pattern, (list, tuple)):
         paths = [str(p) for p in pattern]
-    else:
-        paths = sorted(glob.glob(str(pattern))) or ([str(pattern)] if Path(pattern).is_file() else [])
+    else:  # one glob, or several joined by commas
+        paths = [p for g in str(pattern).split(",") for p in (sorted(glob.glob(g)) or ([g] if Path(g).is_file() else []))]
     if not paths or not all(p.endswith(".json") and Path(p).is_file() for p in paths):
         raise ValueError(f"straight_closes: {str(pattern)!r} names no deployable run's JSON file (a "
                          f"grasp_selection_deployable.json, or a glob of them), got {paths}")
-    ids, force, label, arm, levels = [], [], [], [], set()
-    for path in paths:
+    ids, force, label, arm, levels, seen = [], [], [], [], set(), {}
+    for i, path in enumerate(paths):
         result = json.loads(Path(path).read_text())
         n_lv = len(result.get("hold_forces") or [])
         eps = [(o, e) for o, d in ((result.get("splits") or {}).get("known") or {}).get("per_object", {}).items()
@@ -216,6 +216,9 @@ def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
                              "grasp_selection_deployable.json)")
         levels.add(tuple(result["hold_forces"]))
         for o, e in eps:
+            first = seen.setdefault((o, e["seed"]), i) if "seed" in e else i
+            if first != i:  # the same run named twice (or its copies in runs/ and in docs/) would count twice
+                raise ValueError(f"straight_closes: {path} repeats episode {e['seed']} of {o} from {paths[first]}")
             if "first_grasp_direct_labels" not in e or (lever and "grasp_lever" not in e):
                 need = "first_grasp_direct_labels (a direct_levels=true run)" + (" and grasp_lever" if lever else "")
                 raise ValueError(f"straight_closes: {path}: episode {e.get('seed')} of {o} lacks {need}")

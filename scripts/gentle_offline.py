@@ -114,13 +114,38 @@ def rule_probability(rule, object_id: str, episode: dict) -> np.ndarray:
     return np.asarray(rule.predict(batch), dtype=np.float64)
 
 
-def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dict:
+def _lifted(key: str):
+    """(episode, level index) -> (label, commanded force): the first grasp lifted at that level, reached along
+    `key` (``first_grasp_level_labels``: the squeeze test; ``first_grasp_direct_labels``: closing straight)."""
+    return lambda e, c: (e[key][c], e["hold_force"][c])
+
+
+def _touch_gated(direct: bool, gate: float):
+    """Like `_lifted`, for a robot that reads its pads at the chosen level and, where their mean exceeds `gate` x
+    the commanded force (the servo could not bring the weaker pad up: the object is pinned against one pad, not
+    held between two), squeezes on to the strongest level before the lift. Along the squeeze test the reading is
+    the capture's (``mean_pad_force``) and going on is its last capture; closing straight it is
+    ``first_grasp_direct_pad_forces`` and ``first_grasp_direct_squeezed_labels`` (that close squeezed on to the
+    strongest level and lifted)."""
+    def outcome(e, c):
+        top = len(e["first_grasp_level_labels"]) - 1
+        read = float(np.mean(e["first_grasp_direct_pad_forces"][c])) if direct else e["mean_pad_force"][c]
+        if c == top or read <= gate * e["hold_force"][c]:
+            return (e["first_grasp_direct_labels"] if direct else e["first_grasp_level_labels"])[c], e["hold_force"][c]
+        return (e["first_grasp_direct_squeezed_labels"][c] if direct else e["first_grasp_level_labels"][top],
+                e["hold_force"][top])
+    return outcome
+
+
+def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None, touch_gate: float | None = None) -> dict:
     """{split: {"episodes", "strongest", "squeezed", "oracle", "gentlest", "rules": {name: {tau: (success, mean
     force, gain vs strongest fixed, low, high)}}}}: the any-grasp force rule replayed at each tau on a deployable
     run's episodes. Their first grasp was lifted from every capture of its squeeze test (``first_grasp_level_labels``),
     so the rule's outcome at any tau is known; the run's predictor is replayed, for a ``prior=`` run each factor
     alone (``factor_probability``), and each of `rules` ({name: a `force_rule`}, scored here from the
-    stored object, forces and levers). Gains carry the object-resampled 95 % interval."""
+    stored object, forces and levers). With `touch_gate` each rule is also replayed reading its grip first
+    (`_touch_gated`; closing straight only on runs that stored the straight closes' pad forces, else the split
+    says ``no_direct_touch_gate``). Gains carry the object-resampled 95 % interval."""
     n_lv = len(result.get("hold_forces") or [])
     out = {}
     for split, v in result["splits"].items():
@@ -133,16 +158,25 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dic
         force = np.array([e["hold_force"][:n_lv] for e in flat])
         holds = lab.any(1)
         direct = all("first_grasp_direct_labels" in e for e in flat)  # a direct_levels=true run
+        direct_read = direct and all("first_grasp_direct_pad_forces" in e for e in flat)
         named = {} if result.get("mixed_predictors") else {"predictor": lambda o, e: np.array(e["probability"])}
         for f, name in enumerate(result.get("factors") or []):
             named[name] = lambda o, e, f=f: np.array(e["factor_probability"][f])
-        paths = dict.fromkeys(named, "first_grasp_level_labels")
+        outcome = dict.fromkeys(named, _lifted("first_grasp_level_labels"))
         for name, rule in (rules or {}).items():  # a run's own factor of that name keeps its name
             name = f"{name} (refit)" if name in named else name
             named[name] = lambda o, e, rule=rule: rule_probability(rule, o, e)
-            paths[name] = "first_grasp_level_labels"
+            outcome[name] = _lifted("first_grasp_level_labels")
+            arms = [("", False)] + ([(", direct close", True)] if direct else [])
             if direct:  # a rule knows its force before contact: it can close straight at it
-                named[f"{name}, direct close"], paths[f"{name}, direct close"] = named[name], "first_grasp_direct_labels"
+                named[f"{name}, direct close"] = named[name]
+                outcome[f"{name}, direct close"] = _lifted("first_grasp_direct_labels")
+            if touch_gate is not None:
+                for suffix, straight in arms:
+                    if straight and not direct_read:
+                        continue
+                    named[f"{name}{suffix}, touch gate {touch_gate:g}"] = named[name]
+                    outcome[f"{name}{suffix}, touch gate {touch_gate:g}"] = _touch_gated(straight, touch_gate)
         replayed = {}
         for name, prob_of in named.items():
             replayed[name] = {}
@@ -152,15 +186,17 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None) -> dic
                 for o, es in eps.items():
                     p = probs[o]
                     chosen, _ = choose_first_valid_gentle(p, np.ones(p.shape, dtype=bool), tau, n_lv)
-                    ok = np.array([e[paths[name]][c] for e, c in zip(es, chosen, strict=True)], dtype=float)
+                    ok, f = np.array([outcome[name](e, c) for e, c in zip(es, chosen, strict=True)], dtype=float).T
                     diff[o] = ok - np.array([e["strongest_fixed_label"] for e in es])
                     got += list(ok)
-                    frc += [e["hold_force"][c] for e, c in zip(es, chosen, strict=True)]
+                    frc += list(f)
                 replayed[name][tau] = (float(np.mean(got)), float(np.mean(frc)), *object_bootstrap(diff))
         out[split] = {"episodes": len(flat), "strongest": float(np.mean([e["strongest_fixed_label"] for e in flat])),
                       "squeezed": float(lab[:, -1].mean()), "oracle": float(holds.mean()),
                       "gentlest": float(force[holds, lab[holds].argmax(1)].mean()) if holds.any() else float("nan"),
                       "rules": replayed}  # fmt: skip
+        if touch_gate is not None and direct and not direct_read:
+            out[split]["no_direct_touch_gate"] = True  # made before straight closes stored their pad forces
         if direct:  # the oracle over straight closes of the first grasp, and its gentlest holding level
             dl = np.array([e["first_grasp_direct_labels"] for e in flat], dtype=bool)
             dh = dl.any(1)
@@ -230,11 +266,12 @@ def print_leave_one_run_out(paths: list[Path], rule: str) -> None:
     print("  (success at mean commanded force; in brackets pp vs strongest fixed on the same episodes)")
 
 
-def print_deployable(path, result: dict | None = None, rules: dict | None = None) -> None:
+def print_deployable(path, result: dict | None = None, rules: dict | None = None,
+                     touch_gate: float | None = None) -> None:
     result = json.loads(Path(path).read_text()) if result is None else result
     print(f"{path}: objective={result.get('objective')} tau={result.get('tau')}, levels {result.get('hold_forces')} N")
     try:
-        replayed = replay_deployable(result, rules=rules)
+        replayed = replay_deployable(result, rules=rules, touch_gate=touch_gate)
     except ValueError as e:
         raise SystemExit(f"{path}: {e}") from None
     for split, r in replayed.items():
@@ -243,6 +280,9 @@ def print_deployable(path, result: dict | None = None, rules: dict | None = None
               f"{r['gentlest']:.2f} N mean where one holds"
               + (f"; over straight closes at each level {r['direct_oracle']:.3f}, gentlest {r['direct_gentlest']:.2f} N"
                  if "direct_oracle" in r else ""))
+        if r.get("no_direct_touch_gate"):
+            print("    (no direct-close touch gate: the run stored no first_grasp_direct_pad_forces, made before they "
+                  "existed)")
         for name, cells in r["rules"].items():
             cells = one_cell_if_tau_free(cells)
             print(f"    {name:14s} " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * c[2]:+.1f} "
@@ -269,7 +309,13 @@ def main(argv=None) -> int:
     ap.add_argument("--leave-one-out", choices=FORCE_RULES, default=None,
                     help="with several direct_levels=true --deployable runs: replay each, closing straight, with "
                          "this force rule fitted on the other runs' straight closes (to choose its tau)")
+    ap.add_argument("--touch-gate", type=float, default=None, metavar="G",
+                    help="with --rule: also replay each rule reading its grip at the chosen level, squeezing on to "
+                         "the strongest level where the pads' mean reads more than G x the commanded force (along "
+                         "the squeeze test, and closing straight on direct_levels runs that stored pad forces)")
     args = ap.parse_args(argv)
+    if args.touch_gate is not None and (not args.rule or args.touch_gate <= 1):
+        ap.error("--touch-gate G goes with --rule, and G > 1 (a reading G x the commanded force)")
     if args.leave_one_out:
         if args.rule or args.pool:
             ap.error("--leave-one-out fits its own rule on the runs: no --rule or --pool")
@@ -292,13 +338,13 @@ def main(argv=None) -> int:
                 raise SystemExit(f"--rule {spec}: {e}") from None
         if not args.pool:
             for path in args.deployable:
-                print_deployable(path, rules=rules)
+                print_deployable(path, rules=rules, touch_gate=args.touch_gate)
             return 0
         try:
             together = pooled([json.loads(p.read_text()) for p in args.deployable])
         except ValueError as e:
             raise SystemExit(str(e)) from None
-        print_deployable(" + ".join(map(str, args.deployable)), together, rules=rules)
+        print_deployable(" + ".join(map(str, args.deployable)), together, rules=rules, touch_gate=args.touch_gate)
         return 0
     if args.candidates is None or not args.predictor:
         ap.error("give a candidate dataset and --predictor, or --deployable JSON")

@@ -155,6 +155,16 @@ def test_rules_fit_on_deployable_straight_closes_and_replay_from_the_command_lin
         "a": {"episodes_detail": [_episode([0, 1, 1], [0.0] * 3, 1)]}}}}}))  # fmt: skip
     with pytest.raises(ValueError, match="first_grasp_direct_labels"):
         straight_closes(old)
+    seeded = __import__("json").loads(one.read_text())
+    for i, e in enumerate(seeded["splits"]["known"]["per_object"]["a"]["episodes_detail"]):
+        e["seed"] = 100 + i
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "copy.json").write_text(__import__("json").dumps(seeded))
+    (tmp_path / "docs.json").write_text(__import__("json").dumps(seeded))  # the same run in two places
+    with pytest.raises(ValueError, match=r"docs.json repeats episode 100 of a from .*copy.json"):
+        straight_closes([tmp_path / "runs" / "copy.json", tmp_path / "docs.json"])
+    with pytest.raises(ValueError, match="repeats episode 100 of a"):
+        straight_closes([tmp_path / "docs.json"] * 2)
 
     assert go.main(["--deployable", str(two), "--rule", f"force_table={one}"]) == 0
     out = capsys.readouterr().out

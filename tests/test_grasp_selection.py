@@ -606,6 +606,11 @@ def test_deployable_force_levels_squeeze_each_grasp_and_lift_the_gentlest(light)
     # grasp 0 also closed straight at each level: the top one is the strongest fixed arm's close
     assert r["first_grasp_direct_labels"].shape == (1, 2) and r["first_grasp_direct_labels"].all()
     assert r["first_grasp_direct_labels"][:, -1].tolist() == r["labels"]["strongest_fixed"].tolist()
+    # what the pads read after each straight close (the centred box: both near the level), and each lower close
+    # squeezed on to the strongest level and lifted (the top level's is the straight close itself)
+    assert r["first_grasp_direct_pad_forces"].shape == (1, 2, 2)
+    np.testing.assert_allclose(r["first_grasp_direct_pad_forces"][0], [[1.0, 1.0], [4.0, 4.0]], rtol=0.25)
+    assert r["first_grasp_direct_squeezed_labels"].shape == (1, 2) and r["first_grasp_direct_squeezed_labels"].all()
     assert r["probability"].shape == (1, 4) and r["hold_force"].tolist() == [[1.0, 4.0, 1.0, 4.0]]
     # each capture at its level: the weaker pad near the commanded force (the centred box carries it on both)
     np.testing.assert_allclose(r["mean_pad_force"][0], [1.0, 4.0, 1.0, 4.0], rtol=0.25)
@@ -631,7 +636,7 @@ def test_deployable_force_levels_squeeze_each_grasp_and_lift_the_gentlest(light)
 
     seq = deployed_episode(light, ProductPredictor([YawPredictor(), YawPredictor()]), AnalyticPlanner(), [11],
                            dataclasses.replace(cfg, objective="first_sure", direct_levels=False))
-    assert seq["first_grasp_direct_labels"] is None
+    assert seq["first_grasp_direct_labels"] is None and seq["first_grasp_direct_squeezed_labels"] is None
     f = seq["factor_probability"]
     assert f.shape == (1, 2, 4) and np.allclose(f[:, 0], f[:, 1]) and np.allclose(seq["probability"], f.prod(1))
     assert int(seq["chosen"][0]) == 2 * g and seq["lifted_as_held"].tolist() == [True]

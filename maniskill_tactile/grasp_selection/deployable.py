@@ -123,18 +123,22 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
     ex = execute_grasp(env, cands[0], episode, cmd, seeds=seeds)
     labels = {"first_choice": lift_and_label(env, ex, episode).cpu().numpy().astype(bool)}
     arm_force = {"first_choice": ex.hold_force.cpu().numpy().astype(np.float64)}
-    # and closed straight at the strongest level (strongest fixed); with direct_levels at each level below too
-    direct_labels = None
+    # and closed straight at the strongest level (strongest fixed); with direct_levels at each level below too,
+    # with what the pads read there (and each lower close is kept, to be squeezed on to the strongest level and
+    # lifted once every arm is done: a restore leaves the physics' history behind, so extra lifts before the
+    # arms would change them)
+    direct_labels = direct_squeezed = direct_pads = None
+    straight, pads, direct_holds = {}, {}, {}
     if levels:
-        straight = {}
         for force in [levels[-1], *levels[:-1]] if cfg.direct_levels else levels[-1:]:
             base.restore_episode_state(start)
             ex = execute_grasp(env, cands[0], _at(episode, force), cmd, seeds=seeds)
+            pads[force] = torch.as_tensor(ex.data[keys.PAD_FORCES]).float().cpu().numpy()
+            if cfg.direct_levels and force < levels[-1]:
+                direct_holds[force] = _held_copy(base, ex)
             straight[force] = lift_and_label(env, ex, episode).cpu().numpy().astype(bool)
         labels["strongest_fixed"] = straight[levels[-1]]
         arm_force["strongest_fixed"] = np.full(len(seeds), levels[-1])
-        if cfg.direct_levels:
-            direct_labels = np.stack([straight[f] for f in levels], 1)
 
     # the probe sequence, no restores between probes; with levels, a squeeze test per grasp
     base.restore_episode_state(start)
@@ -147,8 +151,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         for li in range(n_lv):
             if li:
                 squeeze_to(env, ex, levels[li], episode)
-            captures.append((base.save_episode_state(), dataclasses.replace(
-                ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone(), hold_force=ex.hold_force.clone())))
+            captures.append(_held_copy(base, ex))
             batch = episode_sample(env, seeds, ex, torch.zeros_like(ex.unstable))
             batch.pop(keys.LABEL)
             if factors is None:
@@ -201,6 +204,17 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         ex = execute_grasp(env, cands[j // n_lv], cand_cfg, cmd, seeds=seeds)
         labels["predictor"] = np.where(~held & (chosen == j), lift_and_label(env, ex, episode).cpu().numpy(),
                                        labels["predictor"])
+    if cfg.direct_levels and levels:
+        # the straight closes below the strongest level squeezed on to it and lifted: a robot that reads its grip
+        # after a gentle close and squeezes harder when the reading looks wrong (`gentle_offline.py --touch-gate`)
+        squeezed = {levels[-1]: straight[levels[-1]]}  # the strongest level's close is already that
+        for force, (snap, held_ex) in direct_holds.items():
+            base.restore_episode_state(snap)
+            squeezed[force] = lift_and_label(env, squeeze_to(env, held_ex, levels[-1], episode), episode
+                                             ).cpu().numpy().astype(bool)  # fmt: skip
+        direct_labels = np.stack([straight[f] for f in levels], 1)
+        direct_squeezed = np.stack([squeezed[f] for f in levels], 1)
+        direct_pads = np.stack([pads[f] for f in levels], 1)
     rows = np.arange(len(seeds))
     arm_force["first_valid"], arm_force["predictor"] = hold_force[rows, first_valid], hold_force[rows, chosen]
     if levels:
@@ -211,6 +225,8 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         "factor_probability": np.stack(factor_probs, 2).transpose(1, 0, 2) if factor_probs else None,  # [B,F,KL]
         "first_grasp_level_labels": level_labels,
         "first_grasp_direct_labels": direct_labels,
+        "first_grasp_direct_squeezed_labels": direct_squeezed,
+        "first_grasp_direct_pad_forces": direct_pads,
         "reason": reason,
         "sensed_disturbed": np.stack(sensed, 1),
         "true_disturbed": np.stack(true_disturbed, 1),
@@ -223,6 +239,12 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         "labels": labels,
         "arm_force": arm_force,
     }
+
+
+def _held_copy(base, ex):
+    """(saved state, a copy of `ex`): a held grasp to come back to, lifted or squeezed later from exactly here."""
+    return base.save_episode_state(), dataclasses.replace(
+        ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone(), hold_force=ex.hold_force.clone())
 
 
 def _lift_captures(env, captures: list, index: np.ndarray, episode, lifted: dict | None = None) -> np.ndarray:
@@ -264,6 +286,10 @@ def _entries(r: dict, n: int) -> list[dict]:
             e["first_grasp_level_labels"] = [int(x) for x in r["first_grasp_level_labels"][i]]
         if r.get("first_grasp_direct_labels") is not None:
             e["first_grasp_direct_labels"] = [int(x) for x in r["first_grasp_direct_labels"][i]]
+        if r.get("first_grasp_direct_squeezed_labels") is not None:
+            e["first_grasp_direct_squeezed_labels"] = [int(x) for x in r["first_grasp_direct_squeezed_labels"][i]]
+            e["first_grasp_direct_pad_forces"] = [[round(float(x), 4) for x in f]
+                                                  for f in r["first_grasp_direct_pad_forces"][i]]
         if r["factor_probability"] is not None:
             e["factor_probability"] = [[round(float(x), 6) for x in f] for f in r["factor_probability"][i]]
         out.append(e)
