@@ -102,6 +102,37 @@ def test_a_rule_also_replays_closing_straight_at_its_force_where_the_run_closed_
     assert (r["direct_oracle"], r["direct_gentlest"]) == (1.0, pytest.approx(2.0)) and r["gentlest"] == 4.0
 
 
+def test_the_touch_gate_squeezes_on_where_the_pads_read_far_above_the_level():
+    from lightning_module.baselines import ForceTable
+    from lightning_module.predictor import ForceTablePredictor
+
+    table = ForceTablePredictor(ForceTable(level={"a": 2.0}, strongest=4.0))  # a: 2 N at any tau
+
+    def ep(direct_pads, direct, squeezed_on, path_read, path_labels):
+        return {**_episode(path_labels, [0.0] * 3, direct[-1]), "first_grasp_direct_labels": direct,
+                "first_grasp_direct_pad_forces": direct_pads, "first_grasp_direct_squeezed_labels": squeezed_on,
+                "mean_pad_force": [1.0, path_read, 4.0] + [1.0, 2.0, 4.0]}
+
+    clean = ep([[1, 1], [2.1, 1.9], [4, 4]], [0, 1, 1], [1, 1, 1], 2.0, [0, 1, 1])  # reads its level: lifted at 2 N
+    # pinned: 2 N commanded, the pads read 1 and 5 N (mean 3 > 1.3 x 2): squeezed on to 4 N it holds, at 2 N it drops
+    pinned = ep([[1, 1], [1.0, 5.0], [4, 4]], [0, 0, 1], [1, 1, 1], 2.7, [0, 0, 1])
+    result = {"hold_forces": LEVELS, "splits": {"known": {"per_object": {"a": {"episodes_detail": [clean, pinned]}}}}}
+    r = go.replay_deployable(result, taus=(0.9,), rules={"force_table": table}, touch_gate=1.3)["known"]["rules"]
+    assert r["force_table, direct close"][0.9][:3] == (0.5, pytest.approx(2.0), -0.5)
+    assert r["force_table, direct close, touch gate 1.3"][0.9][:3] == (1.0, pytest.approx(3.0), 0.0)
+    # along the squeeze test the reading is the capture's: 2.7 N > 2.6 N goes on to the last capture, which holds
+    assert r["force_table"][0.9][:2] == (0.5, pytest.approx(2.0))
+    assert r["force_table, touch gate 1.3"][0.9][:2] == (1.0, pytest.approx(3.0))
+    # a gate of 1.4 (2.8 N) lets the squeeze test's 2.7 N through, the straight close's 3 N not
+    r = go.replay_deployable(result, taus=(0.9,), rules={"force_table": table}, touch_gate=1.4)["known"]["rules"]
+    assert r["force_table, touch gate 1.4"][0.9][0] == 0.5 and r["force_table, direct close, touch gate 1.4"][0.9][0] == 1.0
+    # a run made before the straight closes stored their readings: the direct gate is named as missing, not faked
+    for e in (clean, pinned):
+        del e["first_grasp_direct_pad_forces"]
+    out = go.replay_deployable(result, taus=(0.9,), rules={"force_table": table}, touch_gate=1.3)["known"]
+    assert out["no_direct_touch_gate"] and "force_table, direct close, touch gate 1.3" not in out["rules"]
+
+
 def _direct_run(tmp_path, name, per_object):
     """A direct_levels=true deployable run's JSON: {object: [straight-close labels per level, ...]}."""
     import json
@@ -165,7 +196,12 @@ def test_rules_fit_on_deployable_straight_closes_and_replay_from_the_command_lin
         straight_closes([tmp_path / "runs" / "copy.json", tmp_path / "docs.json"])
     with pytest.raises(ValueError, match="repeats episode 100 of a"):
         straight_closes([tmp_path / "docs.json"] * 2)
+    assert len(straight_closes(f"{one},{tmp_path / 'runs' / '*.json'}")["label"]) == 6  # globs joined by commas
 
+    for bad in (["--touch-gate", "1.3"], ["--rule", f"force_table={one}", "--touch-gate", "0.9"]):
+        with pytest.raises(SystemExit):
+            go.main(["--deployable", str(two), *bad])  # a gate goes with a rule, and reads above the level
+    capsys.readouterr()
     assert go.main(["--deployable", str(two), "--rule", f"force_table={one}"]) == 0
     out = capsys.readouterr().out
     # closing straight at the table's levels (a 2 N, b 4 N) holds both of run two's grasps at 3 N mean

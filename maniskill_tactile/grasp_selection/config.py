@@ -75,7 +75,10 @@ class SelectionConfig:
     episode's start state and lift it (``first_grasp_direct_labels``; the top level is the strongest fixed arm,
     so L - 1 closes and lifts more per episode). A force rule that needs no capture (``baseline=object_force`` or
     ``object_lever``: object, commanded force and lever are known before contact) can command its force at the
-    close, like the strongest fixed arm commands 8 N; `gentle_offline.py --rule` then replays that robot too."""
+    close, like the strongest fixed arm commands 8 N; `gentle_offline.py --rule` then replays that robot too. Each
+    close below the top level also stores both pads' reading (``first_grasp_direct_pad_forces``) and, after every
+    arm, is squeezed on to the top level and lifted (``first_grasp_direct_squeezed_labels``): what a robot that
+    reads its grip before the lift and squeezes harder does (`gentle_offline.py --touch-gate`)."""
     objective: str = "likely"
     """"likely": the most likely to hold (`choose`); "gentle": the lowest hold force whose P(success) >= `tau`
     (`choose_gentle`; needs hold_forces); "first_sure": the first candidate in probe order with P(success) >= `tau`
