@@ -193,15 +193,16 @@ class EnsemblePredictor:
 
 def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
     """The straight closes of deployable runs made with ``direct_levels=true`` (`pattern`: one
-    ``grasp_selection_deployable.json``, a glob, globs joined by commas, or a list of paths), known objects: {"object_id" [E], "force"
-    [E, L] (the commanded levels, N), "label" [E, L] (0/1: the planner's first grasp closed at that level from the
-    episode's start state and lifted, ``first_grasp_direct_labels``), "lever" [E] (that grasp's ``grasp_lever``, m;
-    NaN unless `lever`)}. What a force rule is calibrated on when it should grip the detector's grasps as the robot
+    ``grasp_selection_deployable.json``, a glob, globs joined by commas, or a list of paths), known objects:
+    {"object_id" [E], "force" [E, L] (the commanded levels, N), "label" [E, L] (0/1: the planner's first grasp closed
+    at that level from the episode's start state and lifted, ``first_grasp_direct_labels``), "lever" [E] (that
+    grasp's ``grasp_lever``, m; NaN unless `lever`)}. What a force rule is calibrated on when it should grip the detector's grasps as the robot
     will. An episode met twice (a run named twice, or its copies in runs/ and docs/) raises."""
     if isinstance(pattern, (list, tuple)):
         paths = [str(p) for p in pattern]
     else:  # one glob, or several joined by commas
-        paths = [p for g in str(pattern).split(",") for p in (sorted(glob.glob(g)) or ([g] if Path(g).is_file() else []))]
+        paths = [p for g in str(pattern).split(",")
+                 for p in (sorted(glob.glob(g)) or ([g] if Path(g).is_file() else []))]
     if not paths or not all(p.endswith(".json") and Path(p).is_file() for p in paths):
         raise ValueError(f"straight_closes: {str(pattern)!r} names no deployable run's JSON file (a "
                          f"grasp_selection_deployable.json, or a glob of them), got {paths}")
