@@ -225,21 +225,25 @@ def pooled(results: list[dict]) -> dict:
     return out
 
 
-def leave_one_run_out(paths: list[Path], rule: str, taus=TAUS, split: str = "known") -> dict:
+def leave_one_run_out(paths: list[Path], rule: str, taus=TAUS, split: str = "known",
+                      touch_gate: float | None = None) -> dict:
     """Choosing tau for a force rule fitted on deployable runs' straight closes, without testing on its own fit:
-    each run replayed (closing straight at the rule's force) with the rule `rule` (config.FORCE_RULES) fitted on
-    every other run's straight closes. {"runs": {path: {tau: (success, force, gain, low, high)}}, "strongest": pooled
+    each run replayed (closing straight at the rule's force; with `touch_gate`, reading the pads there first,
+    `_touch_gated`) with the rule `rule` (config.FORCE_RULES) fitted on every other run's straight closes. {"runs": {path: {tau: (success, force, gain, low, high)}}, "strongest": pooled
     strongest fixed success, "pooled": {tau: (success, mean force)}, episode-weighted over the held-out runs}."""
     if len(paths) < 2:
         raise ValueError("--leave-one-out needs at least two --deployable runs")
-    name = f"{rule}, direct close"
+    name = f"{rule}, direct close" + (f", touch gate {touch_gate:g}" if touch_gate is not None else "")
     per_run, n, strongest = {}, [], []
     for i, path in enumerate(paths):
         others = [str(p) for j, p in enumerate(paths) if j != i]
         fitted = force_rule(rule, others)
-        replayed = replay_deployable(json.loads(Path(path).read_text()), taus, rules={rule: fitted})
+        replayed = replay_deployable(json.loads(Path(path).read_text()), taus, rules={rule: fitted},
+                                     touch_gate=touch_gate)
         if split not in replayed or name not in replayed[split]["rules"]:
-            raise ValueError(f"{path}: no {split} episodes closed straight at each level (a direct_levels=true run)")
+            need = "with the straight closes' pad readings (session-15 code)" if touch_gate is not None else ""
+            raise ValueError(f"{path}: no {split} episodes closed straight at each level (a direct_levels=true run"
+                             f"{' ' + need if need else ''})")
         per_run[str(path)] = replayed[split]["rules"][name]
         n.append(replayed[split]["episodes"])
         strongest.append(replayed[split]["strongest"])
@@ -254,9 +258,10 @@ def one_cell_if_tau_free(cells: dict) -> dict:
     return {"any": next(iter(cells.values()))} if len(set(cells.values())) == 1 else cells
 
 
-def print_leave_one_run_out(paths: list[Path], rule: str) -> None:
-    out = leave_one_run_out(paths, rule)
-    print(f"{rule} fitted on the other runs' straight closes, replayed closing straight on each held-out run "
+def print_leave_one_run_out(paths: list[Path], rule: str, touch_gate: float | None = None) -> None:
+    out = leave_one_run_out(paths, rule, touch_gate=touch_gate)
+    gate = f" with the touch gate {touch_gate:g}" if touch_gate is not None else ""
+    print(f"{rule} fitted on the other runs' straight closes, replayed closing straight{gate} on each held-out run "
           f"({out['episodes']} known episodes; strongest fixed {out['strongest']:.3f})")
     for path, cells in out["runs"].items():
         print(f"  {path}: " + " | ".join(f"tau {t}: {c[0]:.3f} at {c[1]:.2f} N ({100 * c[2]:+.1f})"
@@ -310,17 +315,17 @@ def main(argv=None) -> int:
                     help="with several direct_levels=true --deployable runs: replay each, closing straight, with "
                          "this force rule fitted on the other runs' straight closes (to choose its tau)")
     ap.add_argument("--touch-gate", type=float, default=None, metavar="G",
-                    help="with --rule: also replay each rule reading its grip at the chosen level, squeezing on to "
+                    help="with --rule (or --leave-one-out): also replay each rule reading its grip at the chosen level, squeezing on to "
                          "the strongest level where the pads' mean reads more than G x the commanded force (along "
                          "the squeeze test, and closing straight on direct_levels runs that stored pad forces)")
     args = ap.parse_args(argv)
-    if args.touch_gate is not None and (not args.rule or args.touch_gate <= 1):
-        ap.error("--touch-gate G goes with --rule, and G > 1 (a reading G x the commanded force)")
+    if args.touch_gate is not None and (not (args.rule or args.leave_one_out) or args.touch_gate <= 1):
+        ap.error("--touch-gate G goes with --rule or --leave-one-out, and G > 1 (a reading G x the commanded force)")
     if args.leave_one_out:
         if args.rule or args.pool:
             ap.error("--leave-one-out fits its own rule on the runs: no --rule or --pool")
         try:
-            print_leave_one_run_out(args.deployable, args.leave_one_out)
+            print_leave_one_run_out(args.deployable, args.leave_one_out, args.touch_gate)
         except ValueError as e:
             raise SystemExit(str(e)) from None
         return 0

@@ -1,6 +1,7 @@
 """scripts/gentle_offline.py: the any-grasp force rule replayed on a deployable run's squeeze-test lifts."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 import pytest
@@ -135,10 +136,10 @@ def test_the_touch_gate_squeezes_on_where_the_pads_read_far_above_the_level():
 
 def _direct_run(tmp_path, name, per_object):
     """A direct_levels=true deployable run's JSON: {object: [straight-close labels per level, ...]}."""
-    import json
-
-    def ep(labels):
-        return {**_episode(labels, [0.0] * 3, labels[-1]), "first_grasp_direct_labels": labels, "grasp_lever": [0.0] * 6}
+    def ep(labels):  # the pads read each level (no touch gate fires); squeezed on to the top level as held there
+        return {**_episode(labels, [0.0] * 3, labels[-1]), "first_grasp_direct_labels": labels, "grasp_lever": [0.0] * 6,
+                "first_grasp_direct_pad_forces": [[f, f] for f in LEVELS], "mean_pad_force": LEVELS * 2,
+                "first_grasp_direct_squeezed_labels": [labels[-1]] * len(LEVELS)}
 
     result = {"hold_forces": LEVELS, "splits": {"known": {"per_object": {
         o: {"episodes_detail": [ep(x) for x in eps]} for o, eps in per_object.items()}}}}  # fmt: skip
@@ -182,16 +183,16 @@ def test_rules_fit_on_deployable_straight_closes_and_replay_from_the_command_lin
     with pytest.raises(ValueError, match="names no deployable run's JSON"):
         straight_closes(str(tmp_path))
     old = tmp_path / "old.json"
-    old.write_text(__import__("json").dumps({"hold_forces": LEVELS, "splits": {"known": {"per_object": {
+    old.write_text(json.dumps({"hold_forces": LEVELS, "splits": {"known": {"per_object": {
         "a": {"episodes_detail": [_episode([0, 1, 1], [0.0] * 3, 1)]}}}}}))  # fmt: skip
     with pytest.raises(ValueError, match="first_grasp_direct_labels"):
         straight_closes(old)
-    seeded = __import__("json").loads(one.read_text())
+    seeded = json.loads(one.read_text())
     for i, e in enumerate(seeded["splits"]["known"]["per_object"]["a"]["episodes_detail"]):
         e["seed"] = 100 + i
     (tmp_path / "runs").mkdir()
-    (tmp_path / "runs" / "copy.json").write_text(__import__("json").dumps(seeded))
-    (tmp_path / "docs.json").write_text(__import__("json").dumps(seeded))  # the same run in two places
+    (tmp_path / "runs" / "copy.json").write_text(json.dumps(seeded))
+    (tmp_path / "docs.json").write_text(json.dumps(seeded))  # the same run in two places
     with pytest.raises(ValueError, match=r"docs.json repeats episode 100 of a from .*copy.json"):
         straight_closes([tmp_path / "runs" / "copy.json", tmp_path / "docs.json"])
     with pytest.raises(ValueError, match="repeats episode 100 of a"):
@@ -212,6 +213,14 @@ def test_rules_fit_on_deployable_straight_closes_and_replay_from_the_command_lin
     assert go.main(["--leave-one-out", "force_table", "--deployable", str(one), "--deployable", str(two)]) == 0
     out = capsys.readouterr().out
     assert f"{two}: tau any: 1.000 at 3.00 N (+0.0)" in out and f"{one}: tau any: 0.667 at 2.00 N (-33.3)" in out
+    # with the touch gate: run one's b grasp read pinned (1 and 5 N at 2 N) and, squeezed on to 4 N, held
+    pinned = json.loads(one.read_text())
+    pinned["splits"]["known"]["per_object"]["b"]["episodes_detail"][0]["first_grasp_direct_pad_forces"][1] = [1, 5]
+    one.write_text(json.dumps(pinned))
+    assert go.main(["--leave-one-out", "force_table", "--touch-gate", "1.3", "--deployable", str(one),
+                    "--deployable", str(two)]) == 0
+    out = capsys.readouterr().out
+    assert "with the touch gate 1.3" in out and f"{one}: tau any: 1.000 at 2.67 N (+0.0)" in out
     with pytest.raises(SystemExit):
         go.main(["--deployable", str(two), "--rule", "object_guess=x"])
 
