@@ -166,17 +166,16 @@ def replay_deployable(result: dict, taus=TAUS, rules: dict | None = None, touch_
         for name, rule in (rules or {}).items():  # a run's own factor of that name keeps its name
             name = f"{name} (refit)" if name in named else name
             named[name] = lambda o, e, rule=rule: rule_probability(rule, o, e)
-            outcome[name] = _lifted("first_grasp_level_labels")
-            arms = [("", False)] + ([(", direct close", True)] if direct else [])
-            if direct:  # a rule knows its force before contact: it can close straight at it
-                named[f"{name}, direct close"] = named[name]
-                outcome[f"{name}, direct close"] = _lifted("first_grasp_direct_labels")
-            if touch_gate is not None:
-                for suffix, straight in arms:
-                    if straight and not direct_read:
-                        continue
-                    named[f"{name}{suffix}, touch gate {touch_gate:g}"] = named[name]
-                    outcome[f"{name}{suffix}, touch gate {touch_gate:g}"] = _touch_gated(straight, touch_gate)
+            # along the squeeze test; and, a rule knowing its force before contact, closing straight at it
+            arms = {"": False, **({", direct close": True} if direct else {})}
+            for suffix, straight in arms.items():
+                named[f"{name}{suffix}"] = named[name]
+                outcome[f"{name}{suffix}"] = _lifted("first_grasp_direct_labels" if straight else "first_grasp_level_labels")
+            if touch_gate is not None:  # reading the pads at that force first (straight: runs that stored them)
+                for suffix, straight in arms.items():
+                    if not straight or direct_read:
+                        named[f"{name}{suffix}, touch gate {touch_gate:g}"] = named[name]
+                        outcome[f"{name}{suffix}, touch gate {touch_gate:g}"] = _touch_gated(straight, touch_gate)
         replayed = {}
         for name, prob_of in named.items():
             replayed[name] = {}
@@ -241,9 +240,9 @@ def leave_one_run_out(paths: list[Path], rule: str, taus=TAUS, split: str = "kno
         replayed = replay_deployable(json.loads(Path(path).read_text()), taus, rules={rule: fitted},
                                      touch_gate=touch_gate)
         if split not in replayed or name not in replayed[split]["rules"]:
-            need = "with the straight closes' pad readings (session-15 code)" if touch_gate is not None else ""
+            need = " with the straight closes' pad readings (session-15 code)" if touch_gate is not None else ""
             raise ValueError(f"{path}: no {split} episodes closed straight at each level (a direct_levels=true run"
-                             f"{' ' + need if need else ''})")
+                             f"{need})")
         per_run[str(path)] = replayed[split]["rules"][name]
         n.append(replayed[split]["episodes"])
         strongest.append(replayed[split]["strongest"])

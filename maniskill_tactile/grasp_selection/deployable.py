@@ -133,9 +133,10 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         for force in [levels[-1], *levels[:-1]] if cfg.direct_levels else levels[-1:]:
             base.restore_episode_state(start)
             ex = execute_grasp(env, cands[0], _at(episode, force), cmd, seeds=seeds)
-            pads[force] = torch.as_tensor(ex.data[keys.PAD_FORCES]).float().cpu().numpy()
-            if cfg.direct_levels and force < levels[-1]:
-                direct_holds[force] = _held_copy(base, ex)
+            if cfg.direct_levels:
+                pads[force] = torch.as_tensor(ex.data[keys.PAD_FORCES]).float().cpu().numpy()
+                if force < levels[-1]:
+                    direct_holds[force] = _held_copy(base, ex)
             straight[force] = lift_and_label(env, ex, episode).cpu().numpy().astype(bool)
         labels["strongest_fixed"] = straight[levels[-1]]
         arm_force["strongest_fixed"] = np.full(len(seeds), levels[-1])
