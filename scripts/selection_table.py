@@ -77,12 +77,13 @@ ROWS = (  # (row name, source, arm): the table's order
 )
 
 
-def table(deployable: dict[Key, dict], sources: dict[str, tuple[Path, dict[Key, dict]]]) -> dict[str, list[dict]]:
-    """{split: [row]} with each row's success, mean force and the predictor's gain over it (object-resampled)."""
-    for name, (path, eps) in sources.items():
+def table(deployable: dict[Key, dict], sources: dict[str, tuple[list[Path], dict[Key, dict]]]) -> dict[str, list[dict]]:
+    """{split: [row]} with each row's success, mean force and the predictor's gain over it (object-resampled);
+    `sources` maps "restore" / "clean" to (the runs' paths, their pooled episodes)."""
+    for name, (paths, eps) in sources.items():
         missing = deployable.keys() - eps.keys()
         if missing:
-            raise SystemExit(f"{path}: lacks {len(missing)} of the deployable runs' {len(deployable)} episodes "
+            raise SystemExit(f"{', '.join(map(str, paths))}: lacks {len(missing)} of the deployable runs' {len(deployable)} episodes "
                              f"(e.g. {sorted(missing)[0]}); give the {name} run of the same seeds and objects")
     out = {}
     for split in sorted({k[0] for k in deployable}):
@@ -133,7 +134,7 @@ def main(argv=None) -> int:
                     help="deployable runs with planner=analytic candidates=perturb, same seeds: the clean planner")
     ap.add_argument("--json", type=Path, help="also write the table here")
     args = ap.parse_args(argv)
-    sources = {name: (paths[0], load(paths, protocol)) for name, paths, protocol in
+    sources = {name: (paths, load(paths, protocol)) for name, paths, protocol in
                (("restore", args.restore, "restore"), ("clean", args.clean, "deployable")) if paths}
     tab = table(load(args.deployable, "deployable"), sources)
     print(render(tab))

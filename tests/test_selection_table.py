@@ -39,8 +39,8 @@ def test_rows_pair_episodes_across_runs_and_read_random_and_oracle_from_every_li
                                                 "b": [_restored(3, [1, 1, 1, 1])]})
     clean = _run(tmp_path / "c.json", "deployable", {"b": [_deployed(3, (0, 1, 1, 1))],
                                                      "a": [_deployed(1, (1, 1, 1, 1)), _deployed(2, (0, 1, 1, 1))]})
-    tab = st.table(st.load([dep], "deployable"), {"restore": (res, st.load([res], "restore")),
-                                                  "clean": (clean, st.load([clean], "deployable"))})
+    tab = st.table(st.load([dep], "deployable"), {"restore": ([res], st.load([res], "restore")),
+                                                  "clean": ([clean], st.load([clean], "deployable"))})
     rows = {r["row"]: r for r in tab["known"]}
     assert len(rows) == len(st.ROWS)
     assert rows["predictor"]["success"][0] == pytest.approx(2 / 3)
@@ -69,7 +69,11 @@ def test_a_run_of_other_scenes_or_protocol_is_named(tmp_path):
     dep = _run(tmp_path / "d.json", "deployable", {"a": [_deployed(1, (0, 1, 1, 1))]})
     other = _run(tmp_path / "r.json", "restore", {"a": [_restored(9, [0, 1, 0, 0])]}, seed=28)
     with pytest.raises(SystemExit, match="r.json: lacks 1 of"):
-        st.table(st.load([dep], "deployable"), {"restore": (other, st.load([other], "restore"))})
+        st.table(st.load([dep], "deployable"), {"restore": ([other], st.load([other], "restore"))})
+    # pooled runs that together lack an episode are all named, not only the first
+    more = _run(tmp_path / "r2.json", "restore", {"a": [_restored(8, [0, 1, 0, 0])]}, seed=29)
+    with pytest.raises(SystemExit, match="r.json, .*r2.json: lacks 1 of"):
+        st.table(st.load([dep], "deployable"), {"restore": ([other, more], st.load([other, more], "restore"))})
     with pytest.raises(SystemExit, match="r.json: protocol='restore', expected 'deployable'"):
         st.load([other], "deployable")
     with pytest.raises(SystemExit, match="repeat another"):
