@@ -9,6 +9,7 @@ checkpoint carries the statistics. HDF5 files are opened lazily in each DataLoad
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,14 @@ def check_modalities(modalities) -> list[str]:
     if bad or not mods or len(set(mods)) != len(mods):
         raise ValueError(f"modalities must be a non-empty list of distinct names from {keys.MODALITIES}, got {mods}")
     return sorted(mods)
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the OS has one, as torch's DataLoader counts)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
 
 
 def _check_int(key: str, value, low: int, high: int | None = None) -> None:
@@ -141,6 +150,7 @@ class GraspDataModule(pl.LightningDataModule):
         val_fraction: share of the fold's training rows held out (stratified, by the same dealing) as a validation
             split for checkpoint selection; 0 = none, and the validation loop only watches the test part.
         split_seed: seeds budget and folds; keep it fixed across modality sets so they share splits.
+        num_workers: DataLoader processes, capped at the cores this process may use (`usable_cores`).
         norm_samples: training samples used to estimate per-modality, per-channel mean/std.
     """
 
@@ -163,6 +173,10 @@ class GraspDataModule(pl.LightningDataModule):
         _check_int("data.fold", fold, 0, n_folds - 1)
         _check_int("data.batch_size", batch_size, 1)
         _check_int("data.num_workers", num_workers, 0)
+        cores = usable_cores()
+        if num_workers > cores:  # more loader processes than cores only contend (and torch warns about it)
+            log.info("data.num_workers=%d > %d usable cores: using %d", num_workers, cores, cores)
+            self.num_workers = cores
         _check_int("data.norm_samples", norm_samples, 1)
         if n_samples is not None:
             _check_int("data.n_samples", n_samples, 1)

@@ -6,13 +6,15 @@ nearer object in the side depth image, so every modality carries information abo
 ``signal=False`` the images are independent of the label (chance-level sanity checks). The pad forces of a
 held grasp are 3 N higher (with signal), for the ``force`` modality.
 
-CLI: ``python -m lightning_module.fake_data OUT_DIR --n-samples 400``.
+CLI: ``python -m lightning_module.fake_data OUT_DIR --n-samples 400``: exactly 400 rows, one in six
+(``--n-unknown``, default N // 6) of the held-out unknown object.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import numbers
 from pathlib import Path
 
 import numpy as np
@@ -104,11 +106,15 @@ def make_fake_dataset(
     ``selection/``. Each object gets its own success rate (0.3-0.8) so stratification by object+label matters;
     a fraction ``flip`` of the samples show the other label's features (the best accuracy is ~1 - flip).
     Returns ``root``."""
+    n_unknown = n_samples // 5 if n_unknown is None else n_unknown
+    if isinstance(n_samples, bool) or not isinstance(n_samples, numbers.Integral) or n_samples < 1:
+        raise ValueError(f"n_samples={n_samples!r}: expected an integer >= 1 (the known-object rows)")
+    if isinstance(n_unknown, bool) or not isinstance(n_unknown, numbers.Integral) or n_unknown < 0:
+        raise ValueError(f"n_unknown={n_unknown!r}: expected an integer >= 0")
     root = Path(root)
     shards_dir(root).mkdir(parents=True, exist_ok=True)
     object_selection_dir(root).mkdir(exist_ok=True)
     rng = np.random.default_rng(seed)
-    n_unknown = n_samples // 5 if n_unknown is None else n_unknown
     all_ids = list(object_ids) + list(unknown_ids)
     rates = {o: 0.3 + 0.5 * (i % 5) / 4 for i, o in enumerate(all_ids)}
     objs = [object_ids[i % len(object_ids)] for i in range(n_samples)]
@@ -156,18 +162,37 @@ def make_fake_dataset(
     return root
 
 
+def split_rows(n_rows: int, n_unknown: int | None = None) -> tuple[int, int]:
+    """(known, unknown) rows of a dataset of exactly ``n_rows``: ``n_unknown`` of the unknown objects (default
+    ``n_rows // 6``, the library's one unknown row per five known), the rest known. ValueError when impossible:
+    training needs at least one known-object row."""
+    if n_rows < 1:
+        raise ValueError(f"--n-samples {n_rows}: a dataset needs at least 1 row")
+    n_unknown = n_rows // 6 if n_unknown is None else n_unknown
+    if not 0 <= n_unknown < n_rows:
+        raise ValueError(f"--n-unknown {n_unknown} with --n-samples {n_rows}: expected 0 <= n-unknown < n-samples "
+                         "(at least one known-object row: training and its folds draw from those)")
+    return n_rows - n_unknown, n_unknown
+
+
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m lightning_module.fake_data", description=__doc__.splitlines()[0])
     p.add_argument("root", type=Path)
-    p.add_argument("--n-samples", type=int, default=400)
+    p.add_argument("--n-samples", type=int, default=400, help="rows in all, known and unknown objects (default 400)")
+    p.add_argument("--n-unknown", type=int, default=None,
+                   help="of those, rows of the held-out unknown object (default n-samples // 6)")
     p.add_argument("--side-size", type=int, nargs=2, default=(64, 64), metavar=("H", "W"))
     p.add_argument("--tactile-size", type=int, nargs=2, default=(160, 120), metavar=("H", "W"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-signal", action="store_true")
     a = p.parse_args(argv)
+    try:
+        known, unknown = split_rows(a.n_samples, a.n_unknown)
+    except ValueError as e:
+        p.error(str(e))
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    make_fake_dataset(a.root, a.n_samples, side_size=tuple(a.side_size), tactile_size=tuple(a.tactile_size),
-                      seed=a.seed, signal=not a.no_signal)
+    make_fake_dataset(a.root, known, n_unknown=unknown, side_size=tuple(a.side_size),
+                      tactile_size=tuple(a.tactile_size), seed=a.seed, signal=not a.no_signal)
 
 
 if __name__ == "__main__":

@@ -2,24 +2,27 @@
 
     predictor = GraspStabilityPredictor.from_checkpoint("outputs/.../checkpoints/model.ckpt")
     p = predictor.predict({"side_rgb": rgb_uint8_bhw3, "tactile_left_rgb": ..., "tactile_right_rgb": ...})  # [B]
-    p = predictor.predict(obs)  # obs from the env: obs["sensor_data"]["tactile_left"]["rgb"], ...
+    p = predictor.predict(result.sample)  # result = run_grasp_episode(env, seeds, planner): a grasp-time sample
+    p = predictor.predict(obs)  # an env observation taken while the gripper holds the object (obs_mode="sensor_data")
 
 The checkpoint carries the modalities, touch source, normalisation statistics and image size; the inputs go
-through the same ``Preprocess`` as in training. A modality the model needs but the input lacks raises.
+through the same ``Preprocess`` as in training. A modality the model needs but the input lacks raises; so does an
+env observation that is not a ``sensor_data`` one, or one taken before a grasp (a pad that touches nothing).
 """
 
 from __future__ import annotations
 
 import glob
-import json
 import pickle
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from maniskill_tactile import keys
+from maniskill_tactile.grasp_selection.results import is_result_file, read_result
 
 from .data import check_modalities, dataset_keys
 from .module import GraspStabilityModule
@@ -80,10 +83,57 @@ OBS_TO_DATASET = {
 }
 
 
+GRASP_TIME = ("a grasp-time observation: maniskill_tactile.grasp.episode.run_grasp_episode(env, seeds, "
+              "planner).sample, or the env's obs_mode='sensor_data' observation while the gripper holds the object")
+
+
 def obs_to_dataset_batch(obs: dict) -> dict:
-    """Env observation dict (``obs["sensor_data"][sensor][field]``) -> {dataset key: array} for what is present."""
+    """Env observation dict (``obs["sensor_data"][sensor][field]``, ``obs["extra"]["pad_forces"]``) -> {dataset
+    key: array} for what is present."""
     sensors = obs["sensor_data"]
-    return {dk: sensors[s][f] for (s, f), dk in OBS_TO_DATASET.items() if s in sensors and f in sensors[s]}
+    out = {dk: sensors[s][f] for (s, f), dk in OBS_TO_DATASET.items() if s in sensors and f in sensors[s]}
+    extra = obs.get("extra") or {}
+    if keys.PAD_FORCES in extra:
+        out[keys.PAD_FORCE] = extra[keys.PAD_FORCES]
+    return out
+
+
+def _obs_path(dataset_key: str) -> str:
+    """Where an env observation holds ``dataset_key`` (or why it holds none)."""
+    for (s, f), dk in OBS_TO_DATASET.items():
+        if dk == dataset_key:
+            return f'obs["sensor_data"]["{s}"]["{f}"]'
+    if dataset_key == keys.PAD_FORCE:
+        return f'obs["extra"]["{keys.PAD_FORCES}"]'
+    return f"{dataset_key} (the commanded force: no observation holds it)"
+
+
+def _as_numpy(x) -> np.ndarray:
+    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+
+
+def check_grasped(obs: dict) -> None:
+    """ValueError unless every sub-scene of the env observation ``obs`` shows a grasp: both pads pressing on the
+    object (``obs["extra"]["pad_forces"]`` > 0 on each), or, without the forces, both pads' deformation maps
+    touched. A reset observation shows neither, and a model asked about it answers about no grasp at all."""
+    forces = (obs.get("extra") or {}).get(keys.PAD_FORCES)
+    if forces is not None:
+        f = _as_numpy(forces).astype(np.float64).reshape(-1, 2)
+        idle = np.flatnonzero((f <= 0).any(1))
+        seen = f"pad forces {np.round(f[idle], 3).tolist()} N (left, right)"
+    else:
+        sensors = obs["sensor_data"]
+        maps = [sensors[s][keys.DEFORMATION] for s in keys.TACTILE_SENSORS
+                if keys.DEFORMATION in (sensors.get(s) or {})]
+        if len(maps) < 2:
+            return  # neither signal: nothing to tell a grasp by
+        flat = [_as_numpy(m) for m in maps]  # [B,H,W] metres (or one [H,W])
+        pressed = np.stack([a.reshape(a.shape[0] if a.ndim == 3 else 1, -1).max(1) for a in flat], 1)
+        idle = np.flatnonzero((pressed <= 0).any(1))
+        seen = "a tactile pad's deformation map all zero"
+    if len(idle):
+        raise ValueError(f"predict: the observation shows no grasp in sub-scene(s) {idle.tolist()} ({seen}): the "
+                         f"predictor judges a grasp held before the lift, so it needs {GRASP_TIME}")
 
 
 def _image_tensor(key: str, arr) -> torch.Tensor:
@@ -139,19 +189,44 @@ class GraspStabilityPredictor:
                                   f"({str(e).splitlines()[0]}; {len(str(e).splitlines()) - 1} more lines)") from None
         return cls(module, device)
 
+    def _from_observation(self, obs: dict) -> dict:
+        """An env observation as {dataset key: array}: a ``sensor_data`` one with the fields this model's
+        modalities need (the missing ones named where the env puts them), taken at grasp time (`check_grasped`)."""
+        batch = obs_to_dataset_batch(obs)
+        missing = {m: k for m, k in self.dataset_keys.items() if k not in batch}
+        if missing:
+            hints = "".join(self._touch_hint(m, batch) for m in missing)
+            raise KeyError(f"the observation lacks {[_obs_path(k) for k in missing.values()]} for the modalities "
+                           f"{self.modalities}{hints}; make the env with obs_mode='sensor_data' and pass {GRASP_TIME}")
+        check_grasped(obs)
+        return batch
+
+    def _touch_hint(self, modality: str, batch: dict) -> str:
+        """Why a touch modality's key is missing when the other touch source's is there."""
+        key = self.dataset_keys[modality]
+        other = dataset_keys([modality], "deformation" if self.touch_source == "rgb" else "rgb")[modality]
+        if other != key and other in batch:
+            return f" (got {other!r}: this model was trained with touch_source={self.touch_source!r})"
+        return ""
+
     def to_model_batch(self, batch: dict) -> dict[str, torch.Tensor]:
         """{dataset key: HWC/HW array} or an env observation -> {modality: [B,C,H,W] tensor} on the device."""
+        if not isinstance(batch, Mapping):  # obs_mode="state" gives one flat tensor: no image in it
+            shape = tuple(getattr(batch, "shape", ()))
+            raise TypeError(f"predict: expected a dict of dataset keys or an env observation with 'sensor_data', got "
+                            f"a {type(batch).__name__}{f' of shape {shape}' if shape else ''} (an obs_mode='state' "
+                            f"observation holds no images); it needs {GRASP_TIME}")
         if "sensor_data" in batch:
-            batch = obs_to_dataset_batch(batch)
+            batch = self._from_observation(batch)
+        elif {"agent", "extra"} & set(batch) and not set(self.dataset_keys.values()) & set(batch):
+            raise KeyError(f"predict: an env observation without 'sensor_data' (obs_mode='state_dict'?) holds no "
+                           f"images; the modalities {self.modalities} need {sorted(self.dataset_keys.values())}: "
+                           f"pass {GRASP_TIME}")
         out = {}
         for m, key in self.dataset_keys.items():
             if key not in batch:
-                hint = ""
-                other = dataset_keys([m], "deformation" if self.touch_source == "rgb" else "rgb")[m]
-                if other != key and other in batch:
-                    hint = f" (got {other!r}: this model was trained with touch_source={self.touch_source!r})"
-                raise KeyError(f"input lacks {key!r} for modality {m!r}{hint}; the checkpoint needs "
-                               f"{sorted(self.dataset_keys.values())}, got {sorted(batch)}")
+                raise KeyError(f"input lacks {key!r} for modality {m!r}{self._touch_hint(m, batch)}; the checkpoint "
+                               f"needs {sorted(self.dataset_keys.values())}, got {sorted(batch)}")
             out[m] = _image_tensor(key, batch[key]).to(self.device)
         sizes = {m: t.shape[0] for m, t in out.items()}
         if len(set(sizes.values())) != 1:
@@ -192,7 +267,7 @@ class EnsemblePredictor:
 
 
 def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
-    """The straight closes of deployable runs made with ``direct_levels=true`` (`pattern`: one
+    """The straight closes of deployable runs made with ``force_rule.direct_levels=true`` (`pattern`: one
     ``grasp_selection_deployable.json``, a glob, globs joined by commas, or a list of paths), known objects:
     {"object_id" [E], "force" [E, L] (the commanded levels, N), "label" [E, L] (0/1: the planner's first grasp closed
     at that level from the episode's start state and lifted, ``first_grasp_direct_labels``), "lever" [E] (that
@@ -203,12 +278,12 @@ def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
     else:  # one glob, or several joined by commas
         paths = [p for g in str(pattern).split(",")
                  for p in (sorted(glob.glob(g)) or ([g] if Path(g).is_file() else []))]
-    if not paths or not all(p.endswith(".json") and Path(p).is_file() for p in paths):
+    if not paths or not all(is_result_file(p) and Path(p).is_file() for p in paths):
         raise ValueError(f"straight_closes: {str(pattern)!r} names no deployable run's JSON file (a "
                          f"grasp_selection_deployable.json, or a glob of them), got {paths}")
     ids, force, label, arm, levels, seen = [], [], [], [], set(), {}
     for i, path in enumerate(paths):
-        result = json.loads(Path(path).read_text())
+        result = read_result(path)
         n_lv = len(result.get("hold_forces") or [])
         eps = [(o, e) for o, d in ((result.get("splits") or {}).get("known") or {}).get("per_object", {}).items()
                for e in d.get("episodes_detail") or []]  # fmt: skip
@@ -221,7 +296,7 @@ def straight_closes(pattern: str | Path | list, lever: bool = False) -> dict:
             if first != i:  # the same run named twice (or its copies in runs/ and in docs/) would count twice
                 raise ValueError(f"straight_closes: {path} repeats episode {e['seed']} of {o} from {paths[first]}")
             if "first_grasp_direct_labels" not in e or (lever and "grasp_lever" not in e):
-                need = "first_grasp_direct_labels (a direct_levels=true run)" + (" and grasp_lever" if lever else "")
+                need = "first_grasp_direct_labels (a force_rule.direct_levels=true run)" + (" and grasp_lever" if lever else "")
                 raise ValueError(f"straight_closes: {path}: episode {e.get('seed')} of {o} lacks {need}")
             ids.append(o)
             force.append(e["hold_force"][:n_lv])
@@ -310,7 +385,7 @@ class ObjectForcePredictor:
     @classmethod
     def from_deployable(cls, pattern: str | Path | list, lever: bool = False) -> ObjectForcePredictor:
         """The rule fitted on the robot's own path instead (`straight_closes`): each known episode of deployable
-        runs made with ``direct_levels=true`` gives one row per level -- the planner's first grasp closed at that
+        runs made with ``force_rule.direct_levels=true`` gives one row per level -- the planner's first grasp closed at that
         force from the start state and lifted, with that grasp's stored lever. A training dataset's grasps come
         from another planner and noise; these are the detector's, as the robot will grip them."""
         from .baselines import fit_object_force_rule
@@ -323,9 +398,9 @@ class ObjectForcePredictor:
 
     @classmethod
     def fit(cls, source: str | Path | list, lever: bool = False) -> ObjectForcePredictor:
-        """`from_deployable` when `source` names JSON (a file, a glob ending in .json, or a list of paths), else
-        `from_dataset`."""
-        if isinstance(source, (list, tuple)) or str(source).endswith(".json"):
+        """`from_deployable` when `source` names result JSON (a file, a glob ending in .json or .json.gz, or a list
+        of paths), else `from_dataset`."""
+        if isinstance(source, (list, tuple)) or is_result_file(source):
             return cls.from_deployable(source, lever=lever)
         return cls.from_dataset(source, lever=lever)
 
@@ -353,7 +428,7 @@ def force_rule(name: str, source: str | Path | list):
 
 class ProductPredictor:
     """P(success) as the product of its factors' P: a grasp is trusted only as far as every factor trusts it, as if
-    each judged an independent requirement. Grasp selection's ``prior=object_force`` multiplies a checkpoint's P (what
+    each judged an independent requirement. Grasp selection's ``force_rule.kind=object_force`` with a checkpoint multiplies its P (what
     the images and pads say of this grasp) by `ObjectForcePredictor`'s (what this object needs at this commanded
     force): the learned predictor cannot tell a heavy object from the side image, the per-object rule cannot see the
     grasp. Reads the union of the factors' inputs."""

@@ -3,18 +3,27 @@
     python -m lightning_module.select_grasps checkpoint=RUN/checkpoints/model.ckpt dataset=data/tiny \\
         episodes=20 k=8 out=RUN/selection
     python -m lightning_module.select_grasps checkpoint=... objects=[005_tomato_soup_can] unknown=[009_gelatin_box]
-    # an ensemble: the mean P(success) of several checkpoints (each member's stored, see selection.replay)
+    # an ensemble: the mean P(success) of several checkpoints (each member's stored, see results.replay)
     python -m lightning_module.select_grasps 'checkpoint=[A/model.ckpt,B/model.ckpt]' dataset=data/tiny k=12
     # the gentlest force both the checkpoints and the per-object force rule trust (their P multiplied)
-    python -m lightning_module.select_grasps 'checkpoint=[...]' prior=object_force dataset=DATA protocol=deployable \\
-        'hold_forces=[1,2,4,8]' objective=first_valid_gentle tau=0.6 'skip_reasons=[]'
+    python -m lightning_module.select_grasps 'checkpoint=[...]' force_rule.kind=object_force dataset=DATA \\
+        protocol=deployable 'hold_forces=[1,2,4,8]' objective=first_valid_gentle tau=0.6 'skip_reasons=[]'
+    # the force rule alone (no checkpoint: it replaces the predictor)
+    python -m lightning_module.select_grasps force_rule.kind=object_lever dataset=DATA protocol=deployable ...
     # every candidate (rejected ones too) of other episodes as a training dataset for a ranking predictor
     python -m lightning_module.select_grasps checkpoint=... dataset=data/tiny splits=[known] seed=1 record=data/cand
+    python -m lightning_module.select_grasps --help            # every option, its default and what it does
+    python -m lightning_module.select_grasps k=4 --cfg job     # the config these arguments make; runs nothing
 
-Arguments are ``key=value`` (OmegaConf dotlist, fields of
-``maniskill_tactile.grasp_selection.config.SelectionConfig``). ``dataset=`` takes the objects, their
-scales and their known/unknown split from the dataset's index.csv. Writes ``<out>/grasp_selection.json`` (read by
-``python -m lightning_module.report``); protocol in docs/grasp_selection.md.
+Arguments are ``key=value`` (an OmegaConf dotlist over the fields of
+``maniskill_tactile.grasp_selection.config.SelectionConfig``; values are YAML). ``dataset=`` takes the objects,
+their scales and their known/unknown split from the dataset's index.csv. Writes ``<out>/grasp_selection.json``
+(``grasp_selection_deployable.json`` with protocol=deployable; read by ``python -m lightning_module.report``);
+protocol in docs/grasp_selection.md.
+
+Why not ``@hydra.main`` like ``train`` and ``collect``: a Hydra app makes a run folder (and its log file) per
+call and parses overrides with its own grammar, while the results must land exactly in ``out=`` and the scripts'
+arguments parse as they always did; so ``--help`` and ``--cfg job`` are answered here, from the dataclass.
 """
 
 from __future__ import annotations
@@ -22,7 +31,7 @@ from __future__ import annotations
 import json
 import logging
 import sys
-from dataclasses import fields
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +42,13 @@ from maniskill_tactile.dataset.candidates import CandidateRecorder
 from maniskill_tactile.dataset.card import collection_config
 from maniskill_tactile.dataset.index import objects_by_split, read_index
 from maniskill_tactile.envs.factory import make_env
-from maniskill_tactile.grasp_selection.config import FORCE_RULES, SelectionConfig
+from maniskill_tactile.grasp_selection.config import (
+    FORCE_RULES,
+    SelectionConfig,
+    field_docs,
+    from_overrides,
+    options,
+)
 from maniskill_tactile.grasp_selection.deployable import arms_of, evaluate_deployable
 from maniskill_tactile.grasp_selection.online import evaluate_selection
 from maniskill_tactile.grasp_selection.results import gentle_summary, object_gain_interval, replay, replayable
@@ -56,9 +71,10 @@ def load_predictor(checkpoint: Any, device: str | None = None):
 
 
 def run(cfg: SelectionConfig) -> dict:
-    if cfg.checkpoint is None and not cfg.baseline:
+    rule = cfg.force_rule
+    if cfg.checkpoint is None and not rule.kind:
         raise ValueError("select_grasps: checkpoint= is required (a checkpoints/model.ckpt, or a list of them), "
-                         f"or baseline= one of the force rules {FORCE_RULES}")
+                         f"or force_rule.kind= one of the force rules {list(FORCE_RULES)}")
     if cfg.torch_threads:
         torch.set_num_threads(int(cfg.torch_threads))
     if cfg.dataset:
@@ -77,12 +93,10 @@ def run(cfg: SelectionConfig) -> dict:
     if cfg.dataset and not cfg.episode:
         cfg.episode = dataset_episode(cfg.dataset)
     recorder = CandidateRecorder(cfg.record) if cfg.record else None
-    if cfg.baseline:
-        predictor = force_rule(cfg.baseline, cfg.rule_source or cfg.dataset)
-    else:
-        predictor = load_predictor(cfg.checkpoint, cfg.device)
-    if cfg.prior:  # the checkpoint's P times the per-object force rule's
-        predictor = ProductPredictor([predictor, force_rule(cfg.prior, cfg.rule_source or cfg.dataset)])
+    predictor = None if cfg.checkpoint is None else load_predictor(cfg.checkpoint, cfg.device)
+    if rule.kind:  # without a checkpoint the rule alone; with one, the checkpoint's P times the rule's
+        fitted = force_rule(rule.kind, rule.source or cfg.dataset)
+        predictor = fitted if predictor is None else ProductPredictor([predictor, fitted])
     env_kwargs = OmegaConf.to_container(OmegaConf.create(cfg.env)) if cfg.env else {}
 
     def env_for(object_id: str):
@@ -100,7 +114,7 @@ def run(cfg: SelectionConfig) -> dict:
     result.update(
         checkpoint=cfg.checkpoint if cfg.checkpoint is None or isinstance(cfg.checkpoint, str)
         else [str(p) for p in cfg.checkpoint],
-        baseline=cfg.baseline,
+        baseline=cfg.baseline,  # the rule's role, as the result's readers know it: replacing or multiplying
         prior=cfg.prior,
         factors=["checkpoint", cfg.prior] if cfg.prior else None,  # the order of factor_probability's rows
         modalities=list(predictor.modalities),
@@ -182,18 +196,73 @@ def summary(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _flow(v: Any) -> str:
+    """A value as it is written on the command line (YAML flow style)."""
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_flow(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {_flow(x)}" for k, x in v.items()) + "}"
+    return str(v)
+
+
+def help_text() -> str:
+    """``--help``: every option as KEY=DEFAULT with the first line of its docstring, the user's first ones first,
+    then the force_rule group, then the examples of this module's docstring."""
+    defaults = OmegaConf.to_container(OmegaConf.structured(SelectionConfig))
+    rows = {}
+    for name, (cls, f) in options().items():
+        value = defaults
+        for part in name.split("."):
+            value = value[part]
+        rows[name] = (f"{name}={_flow(value)}", field_docs(cls)[f.name].splitlines()[0])
+    width = 34
+    groups = {"": [n for n in rows if not n.startswith("force_rule.")],
+              "force_rule": [n for n in rows if n.startswith("force_rule.")]}  # fmt: skip
+    lines = ["select_grasps: grasp selection by a trained predictor vs. the planner's first choice "
+             "(docs/grasp_selection.md)", "",
+             "usage: python -m lightning_module.select_grasps [KEY=VALUE ...] [--cfg job] [--help]",
+             "  --cfg job: print the config the arguments make and run nothing; --help: this text", "",
+             "== Options (KEY=DEFAULT; values are YAML: lists [a,b], dicts {a: 1}, null) =="]
+    for group, names in groups.items():
+        if group:
+            lines += ["", f"== {group}: {field_docs(SelectionConfig)[group].splitlines()[0]} =="]
+        for name in names:
+            option, doc = rows[name]
+            lines.append(f"  {option:{width}s} {doc}" if len(option) <= width else f"  {option}\n  {'':{width}s} {doc}")
+    examples = textwrap.indent(textwrap.dedent(__doc__.split("\n\n")[1]), "  ")  # the docstring's commands
+    return "\n".join([*lines, "", "== Examples ==", examples.rstrip()])
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    argv = sys.argv[1:] if argv is None else list(argv)
     if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
-        print("fields:", ", ".join(f.name for f in fields(SelectionConfig)))
+        print(help_text())
+        return 0
+    show = None  # Hydra's spelling: --cfg job / --cfg=job / -c job
+    for flag in ("--cfg", "-c"):
+        if flag in argv:
+            i = argv.index(flag)
+            show = argv[i + 1] if i + 1 < len(argv) else ""
+            del argv[i : i + 2]
+    show = next((a.split("=", 1)[1] for a in argv if a.startswith("--cfg=")), show)
+    argv = [a for a in argv if not a.startswith("--cfg=")]
+    if show not in (None, "job"):
+        print(f"select_grasps: --cfg takes 'job' (the only config this CLI has), got {show!r}", file=sys.stderr)
+        return 2
+    try:
+        cfg = from_overrides(argv)
+    except ValueError as e:  # a wrong argument: its message, not a traceback
+        print(e if str(e).startswith("select_grasps") else f"select_grasps: {e}", file=sys.stderr)
+        return 2
+    if show == "job":
+        print(OmegaConf.to_yaml(OmegaConf.structured(cfg)), end="")
         return 0
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    bad = [a for a in argv if "=" not in a]
-    if bad:
-        raise ValueError(f"select_grasps: arguments are key=value, got {bad}")
-    cfg = OmegaConf.merge(OmegaConf.structured(SelectionConfig), OmegaConf.from_dotlist(argv))
-    result = run(OmegaConf.to_object(cfg))
+    result = run(cfg)
     print(deployable_summary(result) if result.get("protocol") == "deployable" else summary(result))
     print(f"written: {Path(cfg.out) / result_name(cfg.protocol)}")
     return 0

@@ -12,20 +12,24 @@ from __future__ import annotations
 
 import json
 import logging
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import hydra
 import numpy as np
 import pandas as pd
 import pytorch_lightning as pl
 import torch
+from hydra.experimental.callback import Callback
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from pytorch_lightning.callbacks import ModelCheckpoint
 from pytorch_lightning.loggers import CSVLogger
 
 from maniskill_tactile import CONFIG_DIR
+from maniskill_tactile.dataset.layout import index_path
 
 from .data import GraspDataModule
 from .metrics import binary_metrics, flatten, held_out_selection, per_object
@@ -59,20 +63,36 @@ def train_counts(index: pd.DataFrame) -> dict[str, list[int]]:
     return {str(o): [int((g == 0).sum()), int((g == 1).sum())] for o, g in lab.groupby(index["object_id"].astype(str))}
 
 
+def check_config(cfg: DictConfig) -> None:
+    """The values a run needs before it starts, checked without writing anything: the dataset folder
+    (``data.root`` holds an index.csv), the DataModule's arguments, the modality lists and ``checkpoint.select``.
+    Raises ValueError (FileNotFoundError for the dataset) naming the key."""
+    root = Path(cfg.data.root)
+    if not index_path(root).is_file():
+        raise FileNotFoundError(
+            f"data.root={cfg.data.root}: no dataset there ({index_path(root)} not found); set data.root=<a dataset "
+            "folder> (or $MST_DATASET): one written by python -m maniskill_tactile.collect out=FOLDER, or a fake one "
+            "by python -m lightning_module.fake_data FOLDER")
+    if sorted(cfg.data.modalities) != sorted(cfg.model.modalities):
+        raise ValueError(f"data.modalities {list(cfg.data.modalities)} != model.modalities "
+                         f"{list(cfg.model.modalities)}: both should interpolate ${{modality.modalities}}")
+    if cfg.checkpoint.get("select", "last") not in ("last", "best"):
+        raise ValueError(f"checkpoint.select={cfg.checkpoint.select!r} is invalid; expected 'last' or 'best'")
+    instantiate(cfg.data, _convert_="all")  # its __init__ checks every data.* value; it reads nothing yet
+
+
 def train(cfg: DictConfig) -> dict:
     """Fit on the fold's training split, evaluate the kept model (``checkpoint.select``: the last epoch, or the
     best on the validation split) on its test split and the unknown objects.
 
     Returns the metrics dict (also written to ``metrics.json``); ``{}`` on the non-zero ranks of a DDP run."""
     t0 = time.time()
+    check_config(cfg)
     out = Path(cfg.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
     pl.seed_everything(cfg.seed, workers=True)
-    if sorted(cfg.data.modalities) != sorted(cfg.model.modalities):
-        raise ValueError(f"data.modalities {list(cfg.data.modalities)} != model.modalities "
-                         f"{list(cfg.model.modalities)}: both should interpolate ${{modality.modalities}}")
     dm: GraspDataModule = instantiate(cfg.data, _convert_="all")
     dm.setup("fit")  # the model needs the training split's normalisation statistics
     module: GraspStabilityModule = instantiate(cfg.model, in_channels=dm.in_channels, norm=dm.norm_stats,
@@ -83,8 +103,6 @@ def train(cfg: DictConfig) -> dict:
 
         loggers.append(TensorBoardLogger(out, name="tensorboard", version=""))
     select = cfg.checkpoint.get("select", "last")
-    if select not in ("last", "best"):
-        raise ValueError(f"checkpoint.select={select!r} is invalid; expected 'last' or 'best'")
     if select == "best" and dm.val_set is None:
         raise ValueError("checkpoint.select=best needs a validation split (data.val_fraction > 0, e.g. 0.125): "
                          "without one the validation loop runs on the test part, and choosing on it would leak")
@@ -156,6 +174,18 @@ def _summary(m: dict) -> None:
     log.info("%s | N=%d fold=%d | test acc %s bal %s auroc %s (n=%d) | unknown acc %s | %.0fs -> %s",
              m["modality"], m["n_samples"], m["fold"], _fmt(t["acc"]), _fmt(t["balanced_acc"]), _fmt(t["auroc"]),
              t["n"], _fmt(u["acc"]) if u else "n/a", m["wall_s"], Path(m["checkpoint"]).parent.parent)
+
+
+class CheckFirst(Callback):
+    """``hydra.callbacks.check_first`` of train.yaml: `check_config` before Hydra makes the run folder, so a
+    missing dataset or a bad value leaves no ``outputs/train/...`` folder behind and ends in one line. A multirun
+    is checked per job, by `train` (the sweep's own values are not known before its jobs)."""
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        try:
+            check_config(config)
+        except (ValueError, FileNotFoundError) as e:
+            sys.exit(f"error: {e}")
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="train")

@@ -22,12 +22,9 @@ FLOORS = {
     "envs": 3,
     "grasp_selection": 2,
     "collect": 4,
-    "objects.check": 5,
+    "check": 5,
     "lightning_module": 5,
 }
-# commands that live beside the library part they check but drive the simulator: their own part, on a floor above
-# what they run (python -m maniskill_tactile.objects.check runs the collection's own attempt backend)
-COMMANDS = {"maniskill_tactile.objects.check": "objects.check"}
 
 
 def _module_name(path: Path) -> str:
@@ -69,8 +66,6 @@ def _graph() -> dict[str, set[str]]:
 
 
 def _part(module: str) -> str | None:
-    if module in COMMANDS:
-        return COMMANDS[module]
     if module.startswith("lightning_module"):
         return "lightning_module"
     parts = module.split(".")

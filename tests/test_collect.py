@@ -374,3 +374,45 @@ def test_the_collection_config_travels_with_the_dataset(tiny_dataset, tmp_path):
     assert dataset_episode(tiny_dataset) == {"hold_force_dist": {"kind": "log_uniform", "low": 0.15, "high": 4.0,
                                                                       "per_weight": True, "cover": None}}
     assert collection_config(tmp_path) is None and dataset_episode(tmp_path) == {}
+
+
+# --- the command line: a bad value ends in one line, before any folder; --help lists the collection's groups ------
+def _real_cfg(*overrides: str):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        return compose("collect", overrides=list(overrides))
+
+
+def test_an_unknown_object_id_is_named_with_the_closest_before_any_folder(tmp_path):
+    from maniskill_tactile.collect.settings import ConfigError
+
+    out = tmp_path / "ds"
+    with pytest.raises(ConfigError, match=r"objects.ids=\['005_tomato_soup_cam'\].*closest to '005_tomato_soup_cam': "
+                                          r"005_tomato_soup_can"):
+        collect(_real_cfg(f"out={out}", "objects.ids=[005_tomato_soup_cam]"), command="pytest")
+    with pytest.raises(ConfigError, match="objects.source='scan'"):
+        collect(_real_cfg(f"out={out}", "objects.ids=[005_tomato_soup_can]", "objects.source=scan"), command="pytest")
+    with pytest.raises(ConfigError, match=f"objects.ycb_root='{tmp_path}/nope'"):
+        collect(_real_cfg(f"out={out}", "objects.ids=[005_tomato_soup_can]", f"objects.ycb_root={tmp_path}/nope"),
+                command="pytest")  # fmt: skip
+    assert not out.exists()
+
+
+def _run_in(cwd: Path, module: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+
+
+def test_the_cli_refuses_a_bad_id_in_one_line_and_leaves_no_folder(tmp_path):
+    done = _run_in(tmp_path, "maniskill_tactile.collect", "objects.ids=[005_tomato_soup_cam]")  # out: data/paper24
+    assert done.returncode == 1
+    assert "objects.ids=['005_tomato_soup_cam'] is invalid" in done.stderr and "005_tomato_soup_can" in done.stderr
+    assert "Traceback" not in done.stderr and "%|" not in done.stderr  # no traceback, no progress bar
+    assert list(tmp_path.iterdir()) == []  # neither the dataset folder nor Hydra's logs/ under it
+
+
+def test_help_lists_the_collections_groups_only(tmp_path):
+    done = _run_in(tmp_path, "maniskill_tactile.collect", "--help")
+    assert done.returncode == 0, done.stderr
+    listed = done.stdout.split("== Configuration groups ==")[1].split("== Config ==")[0]
+    assert [line.split(":")[0] for line in listed.splitlines() if ": " in line] == ["objects", "planner"]
+    assert "planner: analytic, ggcnn, grconvnet" in listed  # the options as Hydra lists them

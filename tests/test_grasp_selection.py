@@ -21,7 +21,7 @@ from maniskill_tactile.grasp.episode import (
     run_grasp_episode,
 )
 from maniskill_tactile.grasp.planner import AnalyticPlanner, Grasp, GraspPerturbation
-from maniskill_tactile.grasp_selection.config import SelectionConfig
+from maniskill_tactile.grasp_selection.config import ForceRuleConfig, SelectionConfig
 from maniskill_tactile.grasp_selection.online import candidate_grasps, evaluate_selection, select_grasps
 from maniskill_tactile.grasp_selection.results import gain_interval, margin_sweep, pool, replay
 from maniskill_tactile.grasp_selection.rule import (
@@ -559,7 +559,7 @@ def test_first_valid_gentle_needs_force_levels_and_the_deployable_protocol():
     SelectionConfig(objective="first_valid_gentle", hold_forces=[1.0, 8.0], protocol="deployable")
     for bad in ({"protocol": "deployable"}, {"hold_forces": [1.0, 8.0]}):  # straight closes need both
         with pytest.raises(ValueError, match="direct_levels"):
-            SelectionConfig(direct_levels=True, **bad)
+            SelectionConfig(force_rule={"direct_levels": True}, **bad)
 
 
 def test_gentle_summary_compares_with_the_strongest_fixed_force():
@@ -601,7 +601,7 @@ def test_deployable_force_levels_squeeze_each_grasp_and_lift_the_gentlest(light)
     # levels given unsorted: the squeeze test climbs them in order, so candidates are (grasp 0 at 1, 4 N, grasp 1 ...)
     cfg = SelectionConfig(k=2, candidate_noise=dataclasses.asdict(CANDIDATES), hold_forces=[4.0, 1.0],
                           objective="gentle", tau=0.0, episode={"hold_force_dist": {"low": 2.5}}, progress=False,
-                          protocol="deployable", direct_levels=True)
+                          protocol="deployable", force_rule=ForceRuleConfig(direct_levels=True))
     r = deployed_episode(light, YawPredictor(), AnalyticPlanner(), [11], cfg)
     # grasp 0 also closed straight at each level: the top one is the strongest fixed arm's close
     assert r["first_grasp_direct_labels"].shape == (1, 2) and r["first_grasp_direct_labels"].all()
@@ -635,7 +635,7 @@ def test_deployable_force_levels_squeeze_each_grasp_and_lift_the_gentlest(light)
     from lightning_module.predictor import ProductPredictor
 
     seq = deployed_episode(light, ProductPredictor([YawPredictor(), YawPredictor()]), AnalyticPlanner(), [11],
-                           dataclasses.replace(cfg, objective="first_sure", direct_levels=False))
+                           dataclasses.replace(cfg, objective="first_sure", force_rule=ForceRuleConfig()))
     assert seq["first_grasp_direct_labels"] is None and seq["first_grasp_direct_squeezed_labels"] is None
     f = seq["factor_probability"]
     assert f.shape == (1, 2, 4) and np.allclose(f[:, 0], f[:, 1]) and np.allclose(seq["probability"], f.prod(1))

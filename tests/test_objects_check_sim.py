@@ -1,4 +1,4 @@
-"""`python -m maniskill_tactile.objects.check`'s trial grasps are a collection's first attempts: the same outcome
+"""`python -m maniskill_tactile.check`'s trial grasps are a collection's first attempts: the same outcome
 (kept with its label, or the reject reason) for every attempt, because both run the collection's attempt backend
 with its seeds, chunks and episode config."""
 
@@ -10,11 +10,10 @@ from collections import Counter
 import pytest
 from hydra import compose, initialize_config_dir
 
-from maniskill_tactile import CONFIG_DIR
+from maniskill_tactile import CONFIG_DIR, check
 from maniskill_tactile.collect import collect
 from maniskill_tactile.dataset.index import read_index
 from maniskill_tactile.dataset.layout import shards_dir
-from maniskill_tactile.objects import check
 
 pytestmark = pytest.mark.sim
 

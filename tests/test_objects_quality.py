@@ -1,5 +1,5 @@
-"""The convex decomposition's error against the scan, the repair of flaps, and the check tool's inputs: no
-simulator (the trial grasps are in tests/test_objects_check_sim.py)."""
+"""The convex decomposition's error against the scan and the repair of flaps: no simulator (``python -m
+maniskill_tactile.check``'s paths are in tests/test_check.py, its trial grasps in tests/test_objects_check_sim.py)."""
 
 from __future__ import annotations
 

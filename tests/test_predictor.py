@@ -82,6 +82,58 @@ def test_missing_or_wrong_modality_raises(run):
         GraspStabilityPredictor.from_checkpoint(ckpt.parent / "nope.ckpt")
 
 
+def _observation(batch: dict, pad_forces) -> dict:
+    """An env observation (obs_mode="sensor_data") holding the dataset rows ``batch`` and these pad forces."""
+    sensors = {keys.SIDE_CAMERA: {keys.RGB: torch.from_numpy(batch[keys.SIDE_RGB]),
+                                  keys.DEPTH: torch.from_numpy(batch[keys.SIDE_DEPTH])}}
+    return {"agent": {}, "extra": {keys.PAD_FORCES: torch.tensor(pad_forces, dtype=torch.float32)},
+            "sensor_data": sensors}
+
+
+def test_an_observation_must_be_a_grasp_time_sensor_data_one(run):
+    root, ckpt, pred = run
+    p = GraspStabilityPredictor.from_checkpoint(ckpt, device="cpu")
+    batch = _rows(root, pred["sample_id"].tolist()[:2])
+    held = _observation(batch, [[3.1, 2.7], [2.2, 5.0]])
+    np.testing.assert_allclose(p.predict(held), p.predict(batch), atol=1e-6)
+    # obs_mode="state": one flat tensor
+    with pytest.raises(TypeError, match=r"obs_mode='state'.*run_grasp_episode\(env, seeds, planner\)\.sample"):
+        p.predict(torch.zeros(2, 35))
+    # obs_mode="state_dict": a dict without images
+    with pytest.raises(KeyError, match="without 'sensor_data'.*side_depth"):
+        p.predict({"agent": {"qpos": torch.zeros(2, 9)}, "extra": {keys.PAD_FORCES: torch.ones(2, 2)}})
+    # a sensor_data observation lacking a field the modalities need: named where the env puts it
+    no_depth = _observation(batch, [[3.0, 3.0]] * 2)
+    del no_depth["sensor_data"][keys.SIDE_CAMERA][keys.DEPTH]
+    with pytest.raises(KeyError, match=r'obs\["sensor_data"\]\["side_camera"\]\["depth"\]'):
+        p.predict(no_depth)
+    # the reset observation: no grasp yet, both pads read 0 N (the env gives -0.0)
+    with pytest.raises(ValueError, match=r"no grasp in sub-scene\(s\) \[0, 1\].*run_grasp_episode"):
+        p.predict(_observation(batch, [[-0.0, -0.0], [0.0, 0.0]]))
+    with pytest.raises(ValueError, match=r"no grasp in sub-scene\(s\) \[1\]"):  # one pad touching is no grasp
+        p.predict(_observation(batch, [[3.0, 3.0], [4.0, 0.0]]))
+    # without the forces, untouched tactile pads tell the same
+    untouched = _observation(batch, [[0.0, 0.0]] * 2)
+    del untouched["extra"][keys.PAD_FORCES]
+    untouched["sensor_data"].update({s: {keys.DEFORMATION: torch.zeros(2, 40, 30)} for s in keys.TACTILE_SENSORS})
+    with pytest.raises(ValueError, match="deformation map all zero"):
+        p.predict(untouched)
+
+
+@pytest.mark.sim
+def test_the_envs_reset_observation_is_refused_as_no_grasp(make_task_env):
+    norm = {"touch_left": {"mean": [0.0], "std": [1e-3]}}
+    module = GraspStabilityModule(["touch_left"], {"touch_left": 1}, norm, image_size=32, touch_source="deformation")
+    p = GraspStabilityPredictor(module, device="cpu")
+    env = make_task_env(obs_mode="sensor_data")
+    try:
+        obs, _ = env.reset(seed=0)
+        with pytest.raises(ValueError, match="no grasp"):
+            p.predict(obs)
+    finally:
+        env.close()
+
+
 def test_touch_source_mismatch_is_named():
     norm = {"touch_left": {"mean": [0.0], "std": [1e-3]}}
     module = GraspStabilityModule(["touch_left"], {"touch_left": 1}, norm, image_size=32, touch_source="deformation")
@@ -135,12 +187,13 @@ def test_object_force_predictor_fits_a_datasets_known_rows_and_reads_id_and_comm
     assert lo.shape == (len(ids),) and lo.dtype == np.float32 and (hi > lo).all()
     with pytest.raises(KeyError, match="hold_force"):
         pred.predict({keys.OBJECT_ID: ids})
-    # the baseline replaces a checkpoint and needs the dataset it is fitted on
-    SelectionConfig(baseline="object_force", dataset=str(root))
-    with pytest.raises(ValueError, match="give one of them and no checkpoint"):
-        SelectionConfig(baseline="object_force", checkpoint="x.ckpt", dataset=str(root))
-    with pytest.raises(ValueError, match="baseline must be one of"):
-        SelectionConfig(baseline="mass", dataset=str(root))
+    # without a checkpoint the rule replaces it (the result's baseline), fitted on the dataset
+    alone = SelectionConfig(force_rule={"kind": "object_force"}, dataset=str(root))
+    assert (alone.baseline, alone.prior) == ("object_force", None)
+    with pytest.raises(ValueError, match="give one of them"):
+        SelectionConfig(force_rule={"kind": "object_force"})
+    with pytest.raises(ValueError, match="force_rule.kind must be null or one of"):
+        SelectionConfig(force_rule={"kind": "mass"}, dataset=str(root))
 
 
 def test_object_lever_predictor_reads_each_candidates_lever_and_names_a_dataset_without_it(tmp_path):
@@ -159,8 +212,8 @@ def test_object_lever_predictor_reads_each_candidates_lever_and_names_a_dataset_
         ids, batch[keys.HOLD_FORCE], batch[keys.GRASP_LEVER]), rtol=1e-6)
     with pytest.raises(KeyError, match="grasp_lever"):
         pred.predict({k: v for k, v in batch.items() if k != keys.GRASP_LEVER})
-    SelectionConfig(baseline="object_lever", dataset=str(root))
-    SelectionConfig(prior="object_lever", checkpoint="x.ckpt", dataset=str(root))
+    SelectionConfig(force_rule={"kind": "object_lever"}, dataset=str(root))
+    SelectionConfig(force_rule={"kind": "object_lever"}, checkpoint="x.ckpt", dataset=str(root))
     # a dataset collected before the key existed: the error names it
     for shard in (root / "shards").glob("*.h5"):
         with h5py.File(shard, "a") as f:
@@ -189,10 +242,10 @@ def test_product_predictor_multiplies_its_factors_and_reads_all_their_inputs(tmp
     assert prod.modalities == ["vision"] and prod.dataset_keys == {"vision": keys.SIDE_RGB}
     with pytest.raises(ValueError, match="at least two factors"):
         ProductPredictor([rule])
-    # select_grasps' prior= multiplies a checkpoint by the rule fitted on dataset=: both are needed
-    SelectionConfig(prior="object_force", checkpoint="x.ckpt", dataset=str(root))
-    for bad in ({"dataset": str(root)}, {"checkpoint": "x.ckpt"}):
-        with pytest.raises(ValueError, match="give a checkpoint and one of them"):
-            SelectionConfig(prior="object_force", **bad)
-    with pytest.raises(ValueError, match="prior must be one of"):
-        SelectionConfig(prior="mass", checkpoint="x.ckpt", dataset=str(root))
+    # with a checkpoint, select_grasps' force_rule multiplies its P by the rule fitted on dataset= (the result's prior)
+    both = SelectionConfig(force_rule={"kind": "object_force"}, checkpoint="x.ckpt", dataset=str(root))
+    assert (both.prior, both.baseline) == ("object_force", None)
+    with pytest.raises(ValueError, match="give one of them"):
+        SelectionConfig(force_rule={"kind": "object_force"}, checkpoint="x.ckpt")
+    with pytest.raises(ValueError, match="force_rule.kind must be null or one of"):
+        SelectionConfig(force_rule={"kind": "mass"}, checkpoint="x.ckpt", dataset=str(root))

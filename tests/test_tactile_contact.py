@@ -4,9 +4,6 @@ looks, not on the pad's edges or end face; the image spans the whole gel face)."
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -23,8 +20,29 @@ from maniskill_tactile.tactile.probe import TactileProbeEnv
 pytestmark = pytest.mark.sim
 
 CFG = ep.EpisodeConfig()
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 INSET = 0.004  # m: farther than the deepest reach of the gel (max_indentation 2 mm + contact_gap 1 mm)
+
+
+def _record_widths(env) -> list[float]:
+    """The list that, from now on, gets the gripper width (m, sub-scene 0) each time the env's pad forces are read:
+    once per control step of the close and the hold. Clear it between attempts."""
+    base = env.unwrapped
+    widths: list[float] = []
+    read = base.pad_forces
+
+    def recording():
+        widths.append(float(base.gripper_width()[0]))
+        return read()
+
+    base.pad_forces = recording
+    return widths
+
+
+def _largest_widening(widths: list[float], control_freq: float, config) -> float:
+    """m: the largest opening between two recorded control steps within the first ``close_timeout`` of steps (the
+    close, and the start of the hold where the close ended sooner); 0 with fewer than two widths."""
+    n = int(np.ceil(config.close_timeout * control_freq))
+    return float(np.diff(widths[:n]).max()) if len(widths[:n]) > 1 else 0.0
 
 
 @pytest.fixture
@@ -157,23 +175,20 @@ def test_closing_on_a_scan_never_throws_the_fingers_apart(shared_ycb, isolated):
     # so it may never widen by more than the fingers' settling (measured: <= 0.2 mm with the env's default
     # grip_contact_offset, 13.9-43.7 mm with `grip_contact_offset=0.02`). The first close_timeout's worth of control
     # steps also covers the start of the hold.
+    from maniskill_tactile.check import collection_attempt_config
     from maniskill_tactile.collect.backends import make_backend
-    from maniskill_tactile.objects.check import collection_attempt_config
 
-    spec = importlib.util.spec_from_file_location("diag_close", SCRIPTS / "diag_close.py")
-    diag_close = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(diag_close)  # its record_widths / largest_widening are what the script prints
     oid = "037_scissors"
     attempt_cfg, _, _ = collection_attempt_config([])
     backend = make_backend(dict(attempt_cfg, mesh_source="ycb_folder", ycb_root=str(shared_ycb)))
     env = backend.env(oid, get_spec(oid).default_scale, fresh=True)
-    widths = diag_close.record_widths(env)
+    widths = _record_widths(env)
     try:
         for seed in (1379894828, 917361628, 1271891075):
             widths.clear()
             r = backend.episode_fn(env, [seed], backend.planner, backend.perturbation)
             assert len(widths) > 1, (seed, "the close read no pad forces")
-            opened = diag_close.largest_widening(widths, env.unwrapped.control_freq, CFG)
+            opened = _largest_widening(widths, env.unwrapped.control_freq, CFG)
             assert opened < 0.002, (seed, round(opened * 1000, 1), r.reject_reason[0])
             assert r.reject_reason[0] == "", (seed, r.reject_reason[0])
     finally:

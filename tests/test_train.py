@@ -31,7 +31,7 @@ MODALITY_SETS = {
     "vision_force": ["force", "vision"],
     "vision_hold": ["hold", "vision"],
 }
-# what the friction law needs (issue 14's grip study), and its commanded-force variant (issue 18), run beside it
+# what the grip study's friction law needs, and its commanded-force variant, run beside the ablation
 NOT_IN_THE_ABLATION = {"vision_force", "vision_hold"}
 
 
@@ -398,3 +398,54 @@ def test_the_regularised_cpu_experiment_selects_on_its_own_validation_split(tiny
     m = train(cfg)
     # (fast_dev_run predicts one batch of each split)
     assert m["checkpoint_select"] == "best" and m["n_val"] > 0 and 0 < m["val"]["n"] <= m["n_val"]
+
+
+def test_loader_workers_are_capped_at_the_usable_cores(tiny, monkeypatch):
+    import lightning_module.data as data
+
+    monkeypatch.setattr(data, "usable_cores", lambda: 2)
+    assert GraspDataModule(tiny, ["depth"], num_workers=4).num_workers == 2  # data/default.yaml's 4 on 2 cores
+    assert GraspDataModule(tiny, ["depth"], num_workers=1).num_workers == 1
+    assert GraspDataModule(tiny, ["depth"], num_workers=0).num_workers == 0
+
+
+def _train_cli(cwd: Path, *args: str):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "lightning_module.train", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+
+
+def test_a_missing_dataset_is_refused_in_one_line_before_hydra_makes_the_run_folder(tmp_path, monkeypatch):
+    monkeypatch.delenv("MST_DATASET", raising=False)
+    done = _train_cli(tmp_path, f"data.root={tmp_path / 'nope'}")
+    assert done.returncode == 1
+    assert f"data.root={tmp_path / 'nope'}: no dataset there" in done.stderr and "fake_data" in done.stderr
+    assert "Traceback" not in done.stderr
+    assert list(tmp_path.iterdir()) == []  # no outputs/train/<date>_<modality>/
+
+
+def test_help_lists_the_training_groups_only(tmp_path):
+    done = _train_cli(tmp_path, "--help")
+    assert done.returncode == 0, done.stderr
+    listed = done.stdout.split("== Configuration groups ==")[1].split("== Config ==")[0]
+    groups = [line.split(":")[0] for line in listed.splitlines() if ": " in line]
+    assert groups == ["data", "modality", "model", "trainer", "experiment"]  # not the collection's objects, planner
+    assert "experiment: cpu_ablation, cpu_regularised, cpu_small, paper, paper_ablation" in listed
+
+
+def test_fake_data_cli_writes_exactly_n_rows(tmp_path, capsys):
+    from lightning_module.fake_data import main
+
+    main([str(tmp_path / "a"), "--n-samples", "40", "--side-size", "8", "8", "--tactile-size", "8", "6"])
+    index = read_index(tmp_path / "a")
+    assert len(index) == 40 and (index["split"] == "unknown").sum() == 40 // 6
+    main([str(tmp_path / "b"), "--n-samples", "7", "--n-unknown", "0", "--side-size", "8", "8",
+          "--tactile-size", "8", "6"])  # fmt: skip
+    assert len(read_index(tmp_path / "b")) == 7
+    for bad in (["--n-samples", "0"], ["--n-samples", "5", "--n-unknown", "5"]):
+        with pytest.raises(SystemExit):
+            main([str(tmp_path / "c"), *bad])
+        assert "--n-samples" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()

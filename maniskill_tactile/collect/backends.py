@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import functools
 
 import torch
@@ -9,6 +10,8 @@ from hydra.utils import instantiate
 
 from maniskill_tactile.envs.factory import ENV_ID, make_env
 from maniskill_tactile.objects.builder import GripperFitError, allowed_scales
+from maniskill_tactile.objects.catalog import CATALOG
+from maniskill_tactile.objects.sources import SOURCES, resolve_mesh
 
 from .attempts import FRESH_ENV, AttemptBackend, import_name
 from .fake import FakeEnv, fake_backend
@@ -115,3 +118,35 @@ def check_attempt_cfg(cfg: dict) -> None:
         stray = sorted(set(cfg.get("fake") or {}) - fields)
         if stray:
             raise ConfigError(f"attempt.fake.{stray[0]}", cfg["fake"][stray[0]], f"a field of {sorted(fields)}")
+
+
+def check_objects(object_ids: list[str] | tuple[str, ...], cfg: dict, find_meshes: bool = True) -> None:
+    """Check ``objects.ids`` and the mesh source against the ``attempt`` config in the parent, before any folder
+    or worker exists (`ConfigError` names the key). The sim backend builds catalog objects only (mass, size,
+    friction and split come from the catalog), so every id must be a catalog id; ``objects.source`` must be one
+    of ``objects.sources.SOURCES`` and an explicit real source must find every object's files
+    (``find_meshes``: a file lookup, no mesh is loaded). Other backends name their objects themselves."""
+    if cfg.get("backend", "sim") != "sim":
+        return
+    unknown = [o for o in object_ids if o not in CATALOG]
+    if unknown:
+        close = {o: difflib.get_close_matches(o, list(CATALOG), n=3, cutoff=0.6) for o in unknown}
+        hints = "; ".join(f"closest to {o!r}: {', '.join(c)}" if c else f"nothing close to {o!r}"
+                          for o, c in close.items())  # fmt: skip
+        if not all(close.values()):
+            hints += f" (the ids: {', '.join(CATALOG)})"
+        raise ConfigError("objects.ids", unknown, f"catalog ids (maniskill_tactile.objects.catalog) -- {hints}")
+    source = cfg.get("mesh_source", "auto")
+    if source not in SOURCES:
+        raise ConfigError("objects.source", source, f"one of {SOURCES}")
+    if find_meshes and source in ("maniskill", "ycb_folder"):
+        for o in object_ids:  # "auto" falls back to stand-ins; an explicit real source never does
+            try:
+                resolve_mesh(o, source, cfg.get("ycb_root"))
+            except (FileNotFoundError, ValueError) as e:
+                raise ConfigError("objects.source", source, f"every object's mesh files to exist ({e})") from None
+    elif find_meshes and source == "auto":
+        try:  # a mistyped ycb_root (or $MST_YCB_ROOT) must stop the run, not turn into stand-ins in the workers
+            resolve_mesh(object_ids[0], source, cfg.get("ycb_root"))
+        except FileNotFoundError as e:
+            raise ConfigError("objects.ycb_root", cfg.get("ycb_root"), f"an existing folder ({e})") from None

@@ -14,7 +14,7 @@ from maniskill_tactile.dataset.card import summary_table
 from maniskill_tactile.dataset.files import atomic_write_text
 from maniskill_tactile.dataset.layout import CARD, meta_dir
 
-from .backends import check_attempt_cfg
+from .backends import check_attempt_cfg, check_objects
 from .finalize import Summary, finalize, write_object_selection
 from .lock import DatasetLock
 from .runner import run_objects
@@ -22,7 +22,7 @@ from .settings import STAGES, RunOptions, Settings
 
 log = logging.getLogger(__name__)
 
-__all__ = ["STAGES", "collect", "options_from_cfg", "settings_from_cfg", "shard_objects"]
+__all__ = ["STAGES", "check_config", "collect", "options_from_cfg", "settings_from_cfg", "shard_objects"]
 
 
 def _plain(node):
@@ -80,14 +80,22 @@ def _command_line() -> str:
     return " ".join(shlex.quote(a) for a in argv)
 
 
-def collect(cfg: DictConfig, command: str | None = None) -> Summary | None:
-    """Run the stages named by ``cfg.stage``; returns the merge summary when the merge ran."""
-    # every value is checked here, before a lock, a folder or a worker exists (issue 16: nothing fails late)
+def check_config(cfg: DictConfig) -> tuple[Settings, RunOptions, dict]:
+    """Every value of a composed ``collect.yaml``, checked: (worker settings, run options, ``attempt`` node as a
+    dict). Raises `ConfigError` (a ValueError) naming the key, the value and what was expected; touches no file."""
     settings = settings_from_cfg(cfg)  # first: balance.max_per_object interpolates collection.valid_per_object
     opts = options_from_cfg(cfg)
     attempt_cfg = OmegaConf.to_container(cfg.attempt, resolve=True)
     if opts.stage != "merge":
         check_attempt_cfg(attempt_cfg)
+    check_objects(opts.objects, attempt_cfg, find_meshes=opts.stage != "merge")
+    return settings, opts, attempt_cfg
+
+
+def collect(cfg: DictConfig, command: str | None = None) -> Summary | None:
+    """Run the stages named by ``cfg.stage``; returns the merge summary when the merge ran."""
+    # every value is checked here, before a lock, a folder or a worker exists: nothing fails late
+    settings, opts, attempt_cfg = check_config(cfg)
     stage, objects = opts.stage, list(opts.objects)
     root = settings.root
     root.mkdir(parents=True, exist_ok=True)

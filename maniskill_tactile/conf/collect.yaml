@@ -57,11 +57,11 @@ attempt:
   episode_fn: maniskill_tactile.grasp.episode:run_grasp_episode
   # the grasp decides the outcome: close until >= 2 N on both pads (the paper), then hold a force drawn per attempt
   # in units of the object's weight m*g, log-uniform 0.15-4 x (per_weight). Why: the lift holds when the weaker
-  # pad's force passes ~0.67 m*g (the Coulomb fit of docs/results/grip-study-newtons/causes.md, mu_eff ~0.74 on two pads),
+  # pad's force passes ~0.67 m*g (the Coulomb fit of docs/results/grip-study/newtons/causes.md, mu_eff ~0.74 on two pads),
   # so a range around that ratio gives every object both outcomes whatever its mass (16 -> 1435 g), while one range
   # in newtons cannot: at log-uniform 0.4-12 N the 30 g spoon held 92 % and the 1.1 kg bleach bottle 14 %.
-  # Measured on 7 stand-ins spanning the masses (16 attempts each, objects.check): kept attempts lifted 37 of 72
-  # (spoon 1/9, marker 8/16, soccer ball 7/12, chef can 11/14, wood block 3/7, bleach 5/12). The commanded force
+  # Measured on 7 stand-ins spanning the masses (16 attempts each, maniskill_tactile.check): kept attempts lifted
+  # 37 of 72 (spoon 1/9, marker 8/16, soccer ball 7/12, chef can 11/14, wood block 3/7, bleach 5/12). The commanded force
   # (newtons) and the measured pad forces are recorded per sample. {kind: log_uniform, low: 0.4, high: 12.0}: the
   # newton range of the first grip study; null = the fixed 2.5 N hold of the first datasets.
   episode_config:
@@ -76,6 +76,25 @@ attempt:
     reject_share: 0.3
 
 hydra:
+  help:  # only this command's groups: conf/ also holds the training groups (train.yaml's help lists those)
+    app_name: python -m maniskill_tactile.collect
+    template: |
+      ${hydra.help.app_name}: collect a grasp-stability dataset: object selection, attempts, merge (docs/collect.md)
+
+      == Configuration groups ==
+      Compose your configuration from those groups (group=option)
+
+      ${groups_help:objects,planner}
+
+      == Config ==
+      Override anything in the config (foo.bar=value)
+
+      $CONFIG
+
+      ${hydra.help.footer}
+  callbacks:
+    check_first:  # every value checked before Hydra makes the log folder: a bad value leaves nothing behind
+      _target_: maniskill_tactile.collect.cli.CheckFirst
   job:
     chdir: false
   run:

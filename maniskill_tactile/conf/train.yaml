@@ -18,6 +18,25 @@ checkpoint:
   select: last        # last | best (lowest val/loss on the validation split; needs data.val_fraction > 0)
 
 hydra:
+  help:  # only this command's groups: conf/ also holds the collection groups (collect.yaml's help lists those)
+    app_name: python -m lightning_module.train
+    template: |
+      ${hydra.help.app_name}: train and evaluate a grasp-stability model (docs/training.md)
+
+      == Configuration groups ==
+      Compose your configuration from those groups (group=option)
+
+      ${groups_help:data,modality,model,trainer,experiment}
+
+      == Config ==
+      Override anything in the config (foo.bar=value)
+
+      $CONFIG
+
+      ${hydra.help.footer}
+  callbacks:
+    check_first:  # the dataset and the data values checked before Hydra makes the run folder
+      _target_: lightning_module.train.CheckFirst
   run:
     dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S}_${modality.name}
   sweep:

@@ -123,17 +123,17 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
     ex = execute_grasp(env, cands[0], episode, cmd, seeds=seeds)
     labels = {"first_choice": lift_and_label(env, ex, episode).cpu().numpy().astype(bool)}
     arm_force = {"first_choice": ex.hold_force.cpu().numpy().astype(np.float64)}
-    # and closed straight at the strongest level (strongest fixed); with direct_levels at each level below too,
+    # and closed straight at the strongest level (strongest fixed); with force_rule.direct_levels at each level below,
     # with what the pads read there (and each lower close is kept, to be squeezed on to the strongest level and
     # lifted once every arm is done: a restore leaves the physics' history behind, so extra lifts before the
     # arms would change them)
     direct_labels = direct_squeezed = direct_pads = None
     straight, pads, direct_holds = {}, {}, {}
     if levels:
-        for force in [levels[-1], *levels[:-1]] if cfg.direct_levels else levels[-1:]:
+        for force in [levels[-1], *levels[:-1]] if cfg.force_rule.direct_levels else levels[-1:]:
             base.restore_episode_state(start)
             ex = execute_grasp(env, cands[0], _at(episode, force), cmd, seeds=seeds)
-            if cfg.direct_levels:
+            if cfg.force_rule.direct_levels:
                 pads[force] = torch.as_tensor(ex.data[keys.PAD_FORCES]).float().cpu().numpy()
                 if force < levels[-1]:
                     direct_holds[force] = _held_copy(base, ex)
@@ -157,7 +157,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
             batch.pop(keys.LABEL)
             if factors is None:
                 probs.append(np.asarray(predictor.predict(batch), dtype=np.float64).reshape(-1))
-            else:  # a product's factors, stored so that each alone can be replayed (`gentle_offline.py`)
+            else:  # a product's factors, stored so that each alone can be replayed (`studies.gentle_offline`)
                 factor_probs.append(np.asarray(factors(batch), dtype=np.float64).reshape(-1, len(seeds)))  # [F,B]
                 probs.append(factor_probs[-1].prod(0))
             forces.append(np.asarray(batch[keys.PAD_FORCE], dtype=np.float64).mean(1))
@@ -205,9 +205,9 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
         ex = execute_grasp(env, cands[j // n_lv], cand_cfg, cmd, seeds=seeds)
         labels["predictor"] = np.where(~held & (chosen == j), lift_and_label(env, ex, episode).cpu().numpy(),
                                        labels["predictor"])
-    if cfg.direct_levels and levels:
+    if cfg.force_rule.direct_levels and levels:
         # the straight closes below the strongest level squeezed on to it and lifted: a robot that reads its grip
-        # after a gentle close and squeezes harder when the reading looks wrong (`gentle_offline.py --touch-gate`)
+        # after a gentle close and squeezes harder when the reading looks wrong (`studies.gentle_offline --touch-gate`)
         squeezed = {levels[-1]: straight[levels[-1]]}  # the strongest level's close is already that
         for force, (snap, held_ex) in direct_holds.items():
             base.restore_episode_state(snap)

@@ -7,7 +7,10 @@ docs/grasp_selection.md.
 
 from __future__ import annotations
 
+import gzip
+import json
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,6 +27,26 @@ RATES = (
     "oracle_success",
     "chose_first_share",
 )
+
+
+RESULT_SUFFIXES = (".json", ".json.gz")  # result files are written plain and committed gzip-compressed
+
+
+def is_result_file(path: str | Path) -> bool:
+    """Whether `path` is named like a result file (``.json`` or ``.json.gz``)."""
+    return str(path).endswith(RESULT_SUFFIXES)
+
+
+def read_result(path: str | Path) -> dict:
+    """The result JSON at `path`, decompressed first when its name ends in ``.gz``; an error names the file."""
+    path = Path(path)
+    try:
+        if path.name.endswith(".gz"):
+            with gzip.open(path, "rt", encoding="utf-8") as f:
+                return json.load(f)
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, gzip.BadGzipFile, EOFError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not a JSON result file ({e})") from None
 
 
 def rates(rows: list[tuple[bool, ...]]) -> dict[str, Any]:

@@ -9,7 +9,7 @@ test_fraction: 0.2    # fold k tests on the k-th of 1/test_fraction stratified p
 val_fraction: 0.0     # 1/P of the training rows held out for checkpoint.select=best (0.125 -> 70/10/20); 0 = none
 split_seed: 0         # the same for every modality set, so they share splits
 batch_size: 32
-num_workers: 4
+num_workers: 4        # DataLoader processes; capped at the cores this process may use
 norm_samples: 256
 pin_memory: false
 group_batches: false # true: training batches of whole episodes (grasp-selection candidates), for model.rank_weight

@@ -1,10 +1,12 @@
-"""Check meshes before collecting with them: ``python -m maniskill_tactile.objects.check PATH... [--attempts 16]``.
+"""Check meshes before collecting with them: ``python -m maniskill_tactile.check PATH... [--attempts 16] [--png FILE]``.
 
-PATH is a mesh file named after its YCB id (``.../037_scissors.ply`` or ``.../037_scissors/google_16k/x.obj``), a
-YCB object folder (``<id>/`` or ``<id>/google_16k/``), a folder holding such files or folders (e.g. a YCB root), or
-``proxy:<id>`` / ``proxy:all`` for the stand-ins. Per object: units, watertight after repair, the stable resting
-pose, the convex decomposition's error, the fit in the gripper, and ``--attempts`` trial grasps with their kept share
-and rejection reasons, as a table (rich) and a picture (``--png``).
+The meshes are those of the 24 catalog objects (``maniskill_tactile.objects.catalog``): the catalog gives each its
+mass, size, friction and known/unknown split, so the object is found by its YCB id in the path. PATH is a mesh file
+named after the id (``.../037_scissors.ply`` or ``.../037_scissors/google_16k/x.obj``), a YCB object folder
+(``<id>/`` or ``<id>/google_16k/``), a folder holding such files or folders (e.g. a YCB root), or ``proxy:<id>`` /
+``proxy:all`` for the stand-ins. Per object: units, watertight after repair, the stable resting pose, the convex
+decomposition's error, the fit in the gripper, and ``--attempts`` trial grasps with their kept share and rejection
+reasons, as a table (rich) and, with ``--png FILE``, a picture.
 
 The trials are the first attempts a collection would make at that scale: they run through the collection's own
 attempt backend, built from the packaged ``collect`` config (``--collect-override KEY=VALUE`` as given to the
@@ -12,7 +14,7 @@ collection), with its seeds (``derive_seed(seed, "collect", object, scale, i)``)
 env. So a collection's first ``--attempts`` attempts at that scale record the same outcomes, attempt by attempt.
 
 This module is a command: it stands above the collection whose backend it runs (floor 5, see
-docs/architecture.md).
+docs/architecture.md), as ``doctor`` stands beside the library parts it reports on.
 """
 
 from __future__ import annotations
@@ -98,6 +100,14 @@ def _id_in(path: Path) -> str | None:
     return None
 
 
+def _not_a_catalog_object(path: Path, what: str) -> str:
+    return (f"check: {path}: {what}. Today the check takes the 24 catalog objects only, because "
+            "an object's mass and known/unknown split (and its size and friction) come from the catalog: name the "
+            "file or a folder above it after one of the ids (e.g. 005_tomato_soup_can.ply, "
+            "005_tomato_soup_can/google_16k/textured.obj, or a YCB root holding <id>/google_16k/), or give "
+            f"proxy:<id> for a stand-in. The ids: {', '.join(CATALOG)}")
+
+
 def targets_from(arg: str, scratch: Path) -> list[Target]:
     """The objects named by one command-line PATH (see the module docstring)."""
     if arg.startswith("proxy:"):
@@ -112,8 +122,7 @@ def targets_from(arg: str, scratch: Path) -> list[Target]:
     if path.is_file():
         oid = _id_in(path)
         if oid is None:
-            raise ValueError(f"check: {path}: name the file or a folder above it after a YCB id "
-                             f"(e.g. 037_scissors.ply); the catalog gives mass, size and friction")
+            raise ValueError(_not_a_catalog_object(path, "no catalog id in the file's name or a folder above it"))
         # an official-layout folder in a scratch root, holding just this file as the collision mesh
         d = scratch / path.name / oid / "google_16k"
         d.mkdir(parents=True, exist_ok=True)
@@ -132,7 +141,8 @@ def targets_from(arg: str, scratch: Path) -> list[Target]:
     files = sorted(p for p in path.iterdir() if p.suffix.lower() in MESH_SUFFIXES and _id_in(p))
     found += [t for f in files for t in targets_from(str(f), scratch)]
     if not found:
-        raise FileNotFoundError(f"check: {path} holds no YCB-named mesh files or <id>/google_16k folders")
+        raise ValueError(_not_a_catalog_object(path, "holds no mesh file or <id>/google_16k folder named after a "
+                                                     "catalog id"))
     return found
 
 
@@ -253,7 +263,8 @@ def picture(results: list[CheckResult], path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> list[CheckResult]:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m maniskill_tactile.check", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("paths", nargs="+", help="mesh files, YCB object folders, YCB roots, proxy:<id>, proxy:all")
     p.add_argument("--attempts", type=int, default=16, help="trial grasps per object (0 = static checks only)")
     p.add_argument("--scale", type=float, default=None, help="default: each object's catalog default_scale")
@@ -262,13 +273,17 @@ def main(argv: list[str] | None = None) -> list[CheckResult]:
                    help="a Hydra override of the collect config the trials run with, as given to a collection "
                         "(e.g. planner=grconvnet, attempt.episode_config.hold_force_dist.low=1); repeatable")
     p.add_argument("--max-opening", type=float, default=None, help="gripper opening (m); default panda_digit's")
-    p.add_argument("--png", type=Path, default=Path("mesh_check.png"), help="where the picture goes")
+    p.add_argument("--png", type=Path, default=None, metavar="FILE",
+                   help="also draw the outcomes and decomposition errors into this PNG (default: no picture)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     # a pipe or a log file gets the whole table, not one squeezed to 80 columns
     console = Console(width=None if os.isatty(1) else 220)
     with tempfile.TemporaryDirectory(prefix="mesh_check_") as scratch:
-        targets = [t for a in args.paths for t in targets_from(a, Path(scratch))]
+        try:
+            targets = [t for a in args.paths for t in targets_from(a, Path(scratch))]
+        except (ValueError, KeyError, FileNotFoundError) as e:
+            p.error(e.args[0] if e.args else str(e))  # a wrong PATH is a usage error: its message, no traceback
         results = []
         for t in tqdm(targets, desc="objects"):
             res = static_checks(t, args.scale, args.max_opening)
@@ -276,7 +291,8 @@ def main(argv: list[str] | None = None) -> list[CheckResult]:
                 trial_grasps(res, args.attempts, args.seed, tuple(args.collect_override))
             results.append(res)
     console.print(table(results))
-    picture(results, args.png)
+    if args.png is not None:
+        picture(results, args.png)
     tried = [r for r in results if r.attempts]
     total = sum(r.attempts for r in tried)
     kept = sum(r.outcomes["kept"] for r in tried)
@@ -285,7 +301,7 @@ def main(argv: list[str] | None = None) -> list[CheckResult]:
     console.print(
         f"{len(results)} objects ({failed} failed to load), {total} trial grasps: kept {kept} "
         f"({100 * kept / max(total, 1):.0f} %), {keys.REJECT_NO_TACTILE} {no_tactile} "
-        f"({100 * no_tactile / max(total, 1):.0f} %); picture: {os.fspath(args.png)}"
+        f"({100 * no_tactile / max(total, 1):.0f} %)" + (f"; picture: {os.fspath(args.png)}" if args.png else "")
     )
     if any(math.isnan(r.rest_tilt_deg) or r.rest_tilt_deg > _STABLE_TILT_DEG for r in results if not r.error):
         console.print(f"[yellow]objects whose built pose is > {_STABLE_TILT_DEG}° from every stable pose of the "
