@@ -30,7 +30,7 @@ from maniskill_tactile.grasp.planner import AnalyticPlanner, GraspPlanner
 WHITE, GREY = (255, 255, 255), (128, 128, 128)
 CAMERA = dict(sheet_rgb=None, object_rgb=None)  # the sim camera's own colours
 VARIANTS = {
-    # the prototype: native pixels, crop on the image centre, camera colours, raw mask, pixel height
+    # the first prototype: native pixels, crop on the image centre, camera colours, raw mask, pixel height
     "proto": dict(CAMERA, pixel_size=None, centre_on_object=False, mask_erosion=0, level_quantile=None),
     # + crop centred on the object, zoomed to Cornell's pixel size, mask eroded
     "camera": dict(CAMERA, level_quantile=None),

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 14's study: does the grasp, not the object, decide the outcome once the grip force varies?
+# The grip study: does the grasp, not the object, decide the outcome once the grip force varies?
 #   1. collect the 24 stand-ins with a per-attempt hold force (the collection default, log-uniform; see
 #      docs/task.md) and the paper's object selection on (> 25 % success at some scale; objects that never pass
 #      are dropped and reported in <out>/data/selection/report.md), >= 60 valid attempts per object;

@@ -1,4 +1,4 @@
-"""Kill a collection at random points, resume it, and check nothing was lost, duplicated or changed (issue 16).
+"""Does a killed and resumed collection lose, duplicate or change anything? Kill it at random points and check.
 
 A reference dataset is collected straight through with ``workers=1``; then the same command with ``workers=2`` is
 started on another folder and SIGKILLed ``--kills`` times at seeded random moments -- alternately the parent and
@@ -94,13 +94,14 @@ def kill_once(out: Path, rng: random.Random, target: str, workers: int, delay_s:
                 shards=len(list((out / "shards").glob("*.h5"))))  # fmt: skip
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--kills", type=int, default=12)
-    p.add_argument("--out", type=Path, default=Path("/tmp/kill_test"))
-    p.add_argument("--seed", type=int, default=0)
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--kills", type=int, default=12, help="how many times to SIGKILL the run (default 12)")
+    p.add_argument("--out", type=Path, default=Path("/tmp/kill_test"),
+                   help="working folder, emptied first: reference/ and killed/ datasets (default /tmp/kill_test)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the kill moments and targets")
     p.add_argument("--delay", type=float, default=0.05, help="seconds per fake attempt")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     rng = random.Random(args.seed)
     shutil.rmtree(args.out, ignore_errors=True)

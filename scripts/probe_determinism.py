@@ -1,4 +1,4 @@
-"""Does an attempt's data depend on what its env ran before? (issue 16: bit-identical resume)
+"""Does an attempt's data depend on what its env ran before? (A resumed collection must be bit-identical.)
 
 Runs the real ``sim`` backend of ``conf/collect.yaml`` on one stand-in object: attempts ``0..N-1`` as chunks in
 one backend (as a worker does), then chunk ``k`` alone in a fresh backend (as a resumed run does), and compares
@@ -51,15 +51,15 @@ def compare(a, b) -> list[str]:
     return diffs
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--object", default="005_tomato_soup_can")
-    p.add_argument("--scale", type=float, default=0.8)
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--object", default="005_tomato_soup_can", help="catalog object id (its proxy stand-in is used)")
+    p.add_argument("--scale", type=float, default=0.8, help="object scale")
     p.add_argument("--chunk", type=int, default=3, help="attempts per chunk")
     p.add_argument("--chunks", type=int, default=2, help="chunks run in one env before the compared one")
     p.add_argument("--side", type=int, default=64, help="side camera size")
     p.add_argument("overrides", nargs="*", help="extra collect.yaml overrides, e.g. attempt.num_envs=2")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
         cfg = compose("collect", overrides=["out=/tmp/unused", "objects.source=proxy",
@@ -74,7 +74,8 @@ def main() -> None:
     log.info("straight: %d chunks in %.1f s; resumed chunk alone: %.1f s", len(straight), t1, t2)
     log.info("chunk %d after %d chunks in the same env vs alone in a fresh env: %s", args.chunks, args.chunks,
              "byte-identical" if not diffs else "DIFFERENT\n  " + "\n  ".join(diffs))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
-"""Measure the grip force the episode actually reaches, and where the squeeze goes (issue 14, item 1).
+"""What grip force does the episode actually reach, and where does the squeeze go? Measure it in the simulator.
 
     PYTHONPATH=$PWD .venv/bin/python scripts/probe_grip_force.py trace --object 036_wood_block --force 10 --seeds 3000
-    PYTHONPATH=$PWD .venv/bin/python scripts/probe_grip_force.py table --objects 031_spoon,036_wood_block \
+    PYTHONPATH=$PWD .venv/bin/python scripts/probe_grip_force.py table --objects 031_spoon,036_wood_block \\
         --forces 2.5,5,10,20 --seeds 3000-3007
 
 ``trace`` prints one line per control step of an attempt: the finger joint positions and drive targets, the pad
@@ -36,7 +36,7 @@ def _seeds(text: str) -> list[int]:
 
 
 def episode_config(force: float, servo: str) -> EpisodeConfig:
-    """``servo="weaker"``: the pre-issue-14 hold (weaker pad, fixed 0.15 s); ``"squeeze"``: HoldForce (pads' mean)."""
+    """``servo="weaker"``: the earlier hold (weaker pad, fixed 0.15 s); ``"squeeze"``: HoldForce (pads' mean)."""
     if servo == "weaker":
         return EpisodeConfig(hold_force=force)
     return EpisodeConfig(hold_force_dist=HoldForce("fixed", force))
@@ -143,17 +143,17 @@ def table(args) -> None:
         env.close()
 
 
-def main() -> None:
+def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
-    t = sub.add_parser("trace")
+    t = sub.add_parser("trace", help="one line per control step of an attempt")
     t.add_argument("--object", default="036_wood_block")
     t.add_argument("--force", type=float, default=10.0)
     t.add_argument("--seeds", default="3000")
     t.add_argument("--skip", type=int, default=0, help="control steps not printed at the start")
     t.add_argument("--scale", type=float, default=None)
     t.set_defaults(fn=trace)
-    b = sub.add_parser("table")
+    b = sub.add_parser("table", help="kept / lifted counts at fixed hold forces")
     b.add_argument("--objects", default="031_spoon,004_sugar_box,006_mustard_bottle,036_wood_block,021_bleach_cleanser")
     b.add_argument("--forces", default="2.5,5,10,20")
     b.add_argument("--seeds", default="3000-3007")
@@ -162,11 +162,12 @@ def main() -> None:
     for q in (t, b):
         q.add_argument("--servo", default="squeeze", choices=["squeeze", "weaker"],
                        help="squeeze: HoldForce('fixed', F), the pads' mean; weaker: EpisodeConfig(hold_force=F), the old hold")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.WARNING)
     args.fn(args)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

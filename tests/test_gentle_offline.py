@@ -1,15 +1,11 @@
-"""scripts/gentle_offline.py: the any-grasp force rule replayed on a deployable run's squeeze-test lifts."""
+"""lightning_module.studies.gentle_offline: the any-grasp force rule replayed on a deployable run's squeeze-test lifts."""
 
-import importlib.util
+import gzip
 import json
-from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "gentle_offline.py"
-spec = importlib.util.spec_from_file_location("gentle_offline", SCRIPT)
-go = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(go)
+from lightning_module.studies import gentle_offline as go
 
 LEVELS = [1.0, 2.0, 4.0]
 
@@ -225,11 +221,44 @@ def test_rules_fit_on_deployable_straight_closes_and_replay_from_the_command_lin
         go.main(["--deployable", str(two), "--rule", "object_guess=x"])
 
 
+def test_gzip_compressed_runs_and_rule_sources_replay_as_the_plain_ones(tmp_path, capsys):
+    plain, packed = tmp_path / "plain", tmp_path / "packed"
+    plain.mkdir()
+    packed.mkdir()
+    for name, eps in (("one", {"a": [[0, 1, 1], [0, 1, 1]], "b": [[0, 0, 1]]}), ("two", {"a": [[0, 1, 1]], "b": [[0, 1, 1]]})):
+        with gzip.open(packed / f"{name}.json.gz", "wt") as f:
+            f.write(_direct_run(plain, name, eps).read_text())
+    printed = []
+    for folder, suffix in ((plain, ".json"), (packed, ".json.gz")):
+        one, two = str(folder / f"one{suffix}"), str(folder / f"two{suffix}")
+        assert go.main(["--deployable", two, "--rule", f"force_table={folder / ('*' + suffix)}",
+                        "--rule", f"object_force={one}", "--touch-gate", "1.3"]) == 0
+        assert go.main(["--deployable", one, "--deployable", two, "--pool", "--rule", f"object_lever={one},{two}"]) == 0
+        assert go.main(["--leave-one-out", "force_table", "--deployable", one, "--deployable", two]) == 0
+        printed.append(capsys.readouterr().out.replace(str(folder), "DIR").replace(suffix, ".EXT"))
+    assert printed[0] == printed[1] and "force_table, direct close tau any: 1.000 at 3.00 N" in printed[0]
+    # an error in a compressed source names that file, not the copy it was read from
+    old = {"hold_forces": LEVELS, "splits": {"known": {"per_object": {"a": {"episodes_detail": [
+        _episode([0, 1, 1], [0.0] * 3, 1)]}}}}}  # fmt: skip
+    with gzip.open(packed / "old.json.gz", "wt") as f:
+        json.dump(old, f)
+    with pytest.raises(SystemExit, match=r"packed/old\.json\.gz: episode None of a lacks first_grasp_direct_labels"):
+        go.main(["--deployable", str(packed / "two.json.gz"), "--rule", f"force_table={packed / 'old.json.gz'}"])
+
+
+def test_help_says_what_the_study_answers(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        go.main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert exit_.value.code == 0 and "How gently can grasp selection grip?" in out and "--deployable" in out
+
+
 def test_a_force_table_needs_deployable_runs_to_fit_on():
     from maniskill_tactile.grasp_selection.config import SelectionConfig
 
-    with pytest.raises(ValueError, match="rule_source"):
-        SelectionConfig(baseline="force_table", dataset="d")
-    with pytest.raises(ValueError, match="fits baseline= or prior="):
-        SelectionConfig(checkpoint="m.ckpt", rule_source="r/*.json")
-    assert SelectionConfig(baseline="force_table", dataset="d", rule_source="r/*.json").rule_source == "r/*.json"
+    with pytest.raises(ValueError, match="force_rule.source"):
+        SelectionConfig(force_rule={"kind": "force_table"}, dataset="d")
+    with pytest.raises(ValueError, match="give force_rule.kind"):
+        SelectionConfig(checkpoint="m.ckpt", force_rule={"source": "r/*.json"})
+    rule = SelectionConfig(force_rule={"kind": "force_table", "source": "r/*.json"}, dataset="d").force_rule
+    assert rule.source == "r/*.json"

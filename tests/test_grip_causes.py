@@ -1,16 +1,11 @@
-"""scripts/grip_causes.py: the lever arm of the centre of mass and the one-parameter force / mass rule."""
+"""lightning_module.studies.grip_causes: the lever arm of the centre of mass and the one-parameter force / mass rule."""
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "grip_causes.py"
-spec = importlib.util.spec_from_file_location("grip_causes", SCRIPT)
-gc = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(gc)
+from lightning_module.studies import grip_causes as gc
 
 
 def test_lever_arm_is_the_horizontal_distance_from_the_com_to_the_closing_line():
@@ -62,3 +57,9 @@ def test_the_lever_term_adds_what_the_lever_decides_within_an_object():
                                            "visible_lever": lever}) if r.startswith("| ") and "AUROC" not in r]
     (plain_auc, plain_loss), (lever_auc, lever_loss) = [(float(r.split("|")[2]), float(r.split("|")[4])) for r in rows]
     assert lever_auc > plain_auc and lever_loss < 0.8 * plain_loss
+
+
+def test_help_says_what_the_study_answers(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        gc.main(["--help"])
+    assert exit_.value.code == 0 and "physical causes decide a grasp" in " ".join(capsys.readouterr().out.split())

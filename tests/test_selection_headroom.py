@@ -1,14 +1,11 @@
-"""scripts/selection_headroom.py: what choosing among the first K candidates could gain over first valid."""
+"""lightning_module.studies.selection_headroom: what choosing among the first K candidates could gain over first valid."""
 
-import importlib.util
-from pathlib import Path
+import gzip
+import json
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "selection_headroom.py"
-spec = importlib.util.spec_from_file_location("selection_headroom", SCRIPT)
-sh = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(sh)
+from lightning_module.studies import selection_headroom as sh
 
 
 def _result(episodes, hold_forces=None):
@@ -34,3 +31,22 @@ def test_with_force_levels_one_level_is_read():
     top = sh.headroom(_result(eps, [2.0, 8.0]), ks=(2,))["known"][2]
     low = sh.headroom(_result(eps, [2.0, 8.0]), ks=(2,), level=0)["known"][2]
     assert (top["first_valid"], top["oracle"]) == (1.0, 1.0) and (low["first_valid"], low["oracle"]) == (0.0, 1.0)
+
+
+def test_a_gzip_compressed_result_reads_as_the_plain_one(tmp_path, capsys):
+    eps = [{"label": [0, 1, 1], "valid": [False, True, True]}, {"label": [0, 0, 1], "valid": [True, True, True]}]
+    result = {"protocol": "restore", **_result(eps)}
+    (tmp_path / "r.json").write_text(json.dumps(result))
+    with gzip.open(tmp_path / "r.json.gz", "wt") as f:
+        json.dump(result, f)
+    printed = []
+    for name in ("r.json", "r.json.gz"):
+        assert sh.main([str(tmp_path / name), "--k", "1", "3"]) == 0
+        printed.append(capsys.readouterr().out.replace(name, "RUN"))
+    assert printed[0] == printed[1] and "K=3 (2 episodes): first choice 0.0, first valid 50.0" in printed[0]
+
+
+def test_help_says_what_the_study_answers(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        sh.main(["--help"])
+    assert exit_.value.code == 0 and "could choosing among the detector's first K grasps gain" in " ".join(capsys.readouterr().out.split())

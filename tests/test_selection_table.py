@@ -1,15 +1,11 @@
-"""scripts/selection_table.py: one table per split from a deployable run, its restore twin and the clean planner's."""
+"""lightning_module.studies.selection_table: one table per split from a deployable run, its restore twin and the clean planner's."""
 
-import importlib.util
+import gzip
 import json
-from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "selection_table.py"
-spec = importlib.util.spec_from_file_location("selection_table", SCRIPT)
-st = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(st)
+from lightning_module.studies import selection_table as st
 
 ARMS = ("first_choice", "strongest_fixed", "first_valid", "predictor")
 
@@ -86,3 +82,25 @@ def test_the_command_line_prints_and_writes_the_table(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "known (1 episodes" in out and "predictor" in out
     assert json.loads((tmp_path / "t.json").read_text())["known"][-1]["row"] == "predictor"
+
+
+def test_gzip_compressed_runs_give_the_same_table(tmp_path, capsys):
+    dep = _run(tmp_path / "d.json", "deployable", {"a": [_deployed(1, (0, 1, 1, 1))], "b": [_deployed(2, (1, 0, 1, 1))]})
+    res = _run(tmp_path / "r.json", "restore", {"a": [_restored(1, [1, 0, 0, 0])], "b": [_restored(2, [0, 1, 0, 1])]})
+    for path in (dep, res):
+        with gzip.open(path.with_name(path.name + ".gz"), "wt") as f:
+            f.write(path.read_text())
+    tables = []
+    for suffix in (".json", ".json.gz"):
+        assert st.main(["--deployable", str(tmp_path / f"d{suffix}"), "--restore", str(tmp_path / f"r{suffix}"),
+                        "--json", str(tmp_path / f"t{suffix}.out")]) == 0
+        tables.append((tmp_path / f"t{suffix}.out").read_text())
+        assert "random candidate (K x L)" in capsys.readouterr().out
+    assert tables[0] == tables[1]
+
+
+def test_help_says_what_the_study_answers(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        st.main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert exit_.value.code == 0 and "compare with the cheap arms" in out and "--restore" in out

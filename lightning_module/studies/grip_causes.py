@@ -1,0 +1,253 @@
+"""Which physical causes decide a grasp *within* one object, and which sensor can see them?
+
+For every sample of a recorded dataset it computes, from what the dataset already holds:
+  hold force   the commanded hold force (N), drawn per attempt; a force reading sees it
+  pad force    the weaker pad's measured force at the capture (N); the `force` modality's input
+  lever arm    horizontal distance (mm) from the object's centre of mass to the line through both contacts (the
+               grasp centre along its closing direction): gravity's torque about that line is mass x g x lever
+               arm, which turns the object in the grip or makes it slip during the lift; vision sees where the
+               grasp lies on the object
+  print area   the left pad's deformed area (mm^2, > 0.1 mm) at the capture: an edge or a rim gives a thin strip,
+               a face a large patch; touch sees it
+  visible lever the same distance (mm) from the object's visible centroid in the overhead depth image the grasp was
+               planned on (`keys.GRASP_LEVER`; older datasets lack it): what a robot knows of it
+  print area beyond the force's
+               the residual of log(print area) after a per-object line in log(weaker pad force): under the pressure
+               gel a larger force also prints a larger area, so this is the contact's shape (edge vs face) at a
+               given force
+and reports each one's AUROC for the lift outcome among the samples of one object (0.5 = no information; a value
+below 0.5 means more of it predicts failure), averaged over the objects whose samples hold both classes, with a
+95 % interval that resamples whole objects. Nothing is scripted: the outcomes are PhysX's. With the visible lever
+it also compares the per-object force rule (`baselines.ObjectForceRule`) with and without its lever term on the
+trainer's folds: within-object AUROC and log loss of the test rows.
+
+Usage: python -m lightning_module.studies.grip_causes DATASET [--out FILE.md] [--split known|unknown|all]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from lightning_module.baselines import auroc, predict_object_majority, within_object_aurocs
+from lightning_module.folds import fold_splits
+from maniskill_tactile import keys
+from maniskill_tactile.dataset.index import read_index
+from maniskill_tactile.dataset.shards import ShardReader
+from maniskill_tactile.grasp.episode import GRAVITY, EpisodeConfig
+from maniskill_tactile.grasp_selection.results import object_bootstrap
+from maniskill_tactile.objects.builder import prepare_object
+from maniskill_tactile.objects.catalog import get_spec
+from maniskill_tactile.tactile.config import TactileSensorConfig
+
+MEASURED = ("hold_force", "pad_force", "lever_arm", "print_area")  # read or computed per sample
+FEATURES = (*MEASURED, "area_beyond_force")  # ... and derived from them per object
+UNITS = {"hold_force": "N", "pad_force": "N", "lever_arm": "mm", "print_area": "mm²", "area_beyond_force": "log",
+         "visible_lever": "mm"}
+NAMES = {"hold_force": "hold force (commanded)", "pad_force": "weaker pad's force at capture",
+         "lever_arm": "lever arm of the centre of mass", "print_area": "left print area",
+         "area_beyond_force": "print area beyond the force's", "visible_lever": "lever of the visible centroid"}
+SEES = {"hold_force": "force reading", "pad_force": "force reading (F)", "lever_arm": "vision, depth",
+        "print_area": "touch", "area_beyond_force": "touch", "visible_lever": "overhead depth (planning)"}
+
+
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate ``v`` [3] by the unit quaternion ``q`` (w, x, y, z)."""
+    w, u = q[0], q[1:]
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
+def lever_arm(grasp: np.ndarray, pose: np.ndarray, com_local: np.ndarray) -> float:
+    """Horizontal distance (m) from the centre of mass to the closing line through the grasp centre."""
+    com = pose[:3] + quat_rotate(pose[3:] / np.linalg.norm(pose[3:]), com_local)
+    d = com[:2] - grasp[:2]
+    closing = np.array([math.cos(grasp[3]), math.sin(grasp[3])])
+    return float(abs(d[0] * closing[1] - d[1] * closing[0]))
+
+
+def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
+    index = read_index(root)
+    if split != "all":
+        index = index[index["split"] == split]
+    if index.empty:
+        raise SystemExit(f"{root}: no {split} samples in index.csv")
+    cfg, px = EpisodeConfig(), TactileSensorConfig().pixel_size
+    reader = ShardReader(root)
+    names = (keys.GRASP, keys.OBJECT_POSE, keys.HOLD_FORCE, keys.PAD_FORCE, keys.TACTILE_LEFT_DEFORMATION,
+             keys.MESH_SOURCE)
+    com_cache: dict[tuple, np.ndarray] = {}
+    out = {k: [] for k in (*MEASURED, "label", "object_id")}
+    first = index.iloc[0]
+    try:
+        reader.read(first["shard"], int(first["row"]), [keys.GRASP_LEVER])
+        out["visible_lever"] = []  # collected by code that records it
+        names += (keys.GRASP_LEVER,)
+    except KeyError:
+        pass
+    try:
+        for row in tqdm(index.itertuples(), total=len(index), desc="samples", unit="smp"):
+            grasp, pose, hold, pad, deform, source, *lever = reader.read(row.shard, int(row.row), names)
+            if lever:
+                out["visible_lever"].append(float(lever[0]) * 1000)
+            source = source.decode() if isinstance(source, bytes) else str(source)
+            key = (row.object_id, float(row.scale), source)
+            if key not in com_cache:
+                src = "proxy" if source == "proxy" else "auto"
+                com_cache[key] = prepare_object(row.object_id, src).mass.scaled(float(row.scale)).com
+            out["hold_force"].append(float(hold))
+            out["pad_force"].append(float(np.min(pad)))
+            out["lever_arm"].append(lever_arm(grasp, pose, com_cache[key]) * 1000)
+            out["print_area"].append(float((deform > cfg.deform_threshold).sum()) * (px * 1000) ** 2)
+            out["label"].append(int(row.label))
+            out["object_id"].append(row.object_id)
+    finally:
+        reader.close()
+    f = {k: np.asarray(v) for k, v in out.items()}
+    f["area_beyond_force"] = np.zeros(len(f["label"]))
+    for obj in set(f["object_id"]):
+        m = f["object_id"] == obj
+        x, y = np.log(np.maximum(f["pad_force"][m], 1e-3)), np.log(np.maximum(f["print_area"][m], 1e-3))
+        slope, icpt = np.polyfit(x, y, 1) if np.ptp(x) > 0 else (0.0, y.mean())
+        f["area_beyond_force"][m] = y - (slope * x + icpt)
+    return f
+
+
+def lever_rule_rows(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
+    """The per-object force rule on ln(commanded force), without and with its term for the visible lever, fitted on
+    each of the trainer's folds' training rows: within-object AUROC (mean over objects, interval resampling
+    objects) and log loss of the test rows. What the lever adds to knowing the object and the force."""
+    from lightning_module.baselines import fit_object_force_rule
+
+    objects, label, force, lever = f["object_id"], f["label"], f["hold_force"], f["visible_lever"] / 1000
+    prob = {"per-object force rule": np.zeros(len(label)), "... with the lever term": np.zeros(len(label))}
+    tested = np.zeros(len(label), dtype=bool)
+    for train, test in fold_splits(objects, label, n_folds=n_folds):
+        for name, lv in zip(prob, (None, lever), strict=True):
+            rule = fit_object_force_rule(objects[train], force[train], label[train],
+                                         lever=None if lv is None else lv[train])
+            prob[name][test] = rule.probability(objects[test], force[test], None if lv is None else lv[test])
+        tested[test] = True
+    rows = []
+    for name, p in prob.items():
+        per_obj = within_object_aurocs(p[tested], label[tested], objects[tested])
+        mean, lo, hi = object_bootstrap({o: [a] for o, a in per_obj.items()})
+        q = np.clip(p[tested], 1e-9, 1 - 1e-9)
+        loss = -np.mean(label[tested] * np.log(q) + (1 - label[tested]) * np.log(1 - q))
+        rows.append(f"| {name} | {mean:.3f} | [{lo:.3f}, {hi:.3f}] | {loss:.3f} |")
+    return ["", f"The per-object force rule on the same {n_folds} folds, without and with the visible lever "
+            "(test rows):", "", "| rule | within-object AUROC | 95 % interval | log loss |", "|---|---|---|---|",
+            *rows]
+
+
+def fit_threshold(x: np.ndarray, label: np.ndarray) -> float:
+    """The threshold c of "success iff x >= c" with the best training accuracy (x: e.g. the weaker pad's force per
+    kg of the object, c in N/kg)."""
+    cands = np.unique(x)
+    acc = [((x >= c) == label).mean() for c in cands]
+    return float(cands[int(np.argmax(acc))])
+
+
+def physics_rule(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
+    """Coulomb's law as a one-parameter baseline on the trainer's folds: two pads of friction mu hold an object of
+    mass m when 2 mu F >= m g, i.e. F / m >= c; c is fitted on each fold's training rows. Beside it the report's
+    per-object majority (`baselines.predict_object_majority`) on the same rows, and one force threshold per object
+    (fitted on that object's training rows): what a model that knows the object and reads the force can reach when
+    nothing but the force decides."""
+    mass = np.array([get_spec(o).mass_kg for o in f["object_id"]])
+    ratio, label, objects = f["pad_force"] / mass, f["label"], f["object_id"]
+    correct, majority, tested, cs = np.zeros(len(ratio)), np.zeros(len(ratio)), np.zeros(len(ratio), dtype=bool), []
+    per_object = np.zeros(len(ratio))
+    for train, test in fold_splits(objects, label, n_folds=n_folds):
+        c = fit_threshold(ratio[train], label[train])
+        cs.append(c)
+        correct[test] = (ratio[test] >= c) == label[test]
+        for o in set(objects[test]):
+            tr, te = train[objects[train] == o], test[objects[test] == o]
+            t = fit_threshold(f["pad_force"][tr], label[tr])
+            per_object[te] = (f["pad_force"][te] >= t) == label[te]
+        tr_obj, tr_label = objects[train], label[train]
+        counts = {o: (int((tr_label[tr_obj == o] == 0).sum()), int(tr_label[tr_obj == o].sum())) for o in set(tr_obj)}
+        majority[test] = predict_object_majority(counts, objects[test]) == label[test]
+        tested[test] = True
+    rows = []
+    for name, v in (("force / mass rule", correct), ("per-object force threshold", per_object),
+                    ("per-object majority", majority)):
+        mean, lo, hi = object_bootstrap({o: v[tested & (objects == o)] for o in sorted(set(objects))})
+        rows.append(f"| {name} | {100 * mean:.1f} | [{100 * lo:.1f}, {100 * hi:.1f}] |")
+    mu = GRAVITY / (2 * np.mean(cs))
+    return ["", f"A physics baseline on the trainer's {n_folds} folds (`folds.fold_splits`, 20 % test, stratified by "
+            f"object and label): success iff the weaker pad's force >= c x the catalog mass, c fitted on each fold's "
+            f"training rows (c = {', '.join(f'{c:.2f}' for c in cs)} N/kg, i.e. an effective friction "
+            f"mu = g / 2c = {mu:.2f}). Test accuracy over the folds' test rows, 95 % interval resampling whole "
+            "objects:", "", "| rule | test acc % | 95 % interval |", "|---|---|---|", *rows]
+
+
+def report(f: dict[str, np.ndarray], root: Path, split: str) -> str:
+    objects = sorted(set(f["object_id"]))
+    lines = [f"# What decides a grasp within an object: {root} ({split}, {len(f['label'])} samples, "
+             f"{len(objects)} objects)", "",
+             "Within-object AUROC of each quantity for the lift outcome (0.5 = no information; < 0.5: more of it "
+             "predicts a drop); mean over objects with both classes, 95 % interval resampling whole objects.", "",
+             "| quantity | seen by | objects | mean AUROC | 95 % interval | median (all samples) |",
+             "|---|---|---|---|---|---|"]
+    per_feature = {}
+    features = (*FEATURES, "visible_lever") if "visible_lever" in f else FEATURES
+    for feat in features:
+        per_obj = {}
+        for obj in objects:
+            m = f["object_id"] == obj
+            a = auroc(f[feat][m], f["label"][m])
+            if a is not None:
+                per_obj[obj] = [a]
+        per_feature[feat] = per_obj
+        mean, lo, hi = object_bootstrap(per_obj)
+        lines.append(f"| {NAMES[feat]} ({UNITS[feat]}) | {SEES[feat]} | {len(per_obj)} | {mean:.2f} | "
+                     f"[{lo:.2f}, {hi:.2f}] | {np.median(f[feat]):.1f} |")
+    lines += ["", "Per object (AUROC; success share; median lever arm mm and print area mm²):", "",
+              "| object | mass kg | n | success | " + " | ".join(NAMES[k] for k in FEATURES) + " | lever mm | print mm² |",
+              "|---|---|---|---|" + "---|" * len(FEATURES) + "---|---|"]
+    for obj in objects:
+        m = f["object_id"] == obj
+        cells = [f"{per_feature[k][obj][0]:.2f}" if obj in per_feature[k] else "–" for k in FEATURES]
+        lines.append(f"| {obj} | {get_spec(obj).mass_kg:.3f} | {int(m.sum())} | {f['label'][m].mean() * 100:.0f} % | "
+                     + " | ".join(cells) + f" | {np.median(f['lever_arm'][m]):.1f} | {np.median(f['print_area'][m]):.1f} |")
+    # success by within-object tertile of the lever arm: the torque effect with the object held fixed
+    lines += ["", "Lift success by the lever arm's tertile within each object (pooled over objects):", "",
+              "| tertile | samples | success |", "|---|---|---|"]
+    tert = np.full(len(f["label"]), -1)
+    for obj in objects:
+        m = np.flatnonzero(f["object_id"] == obj)
+        ranks = np.argsort(np.argsort(f["lever_arm"][m], kind="stable"), kind="stable")
+        tert[m] = (3 * ranks) // len(m)
+    for t, name in enumerate(("smallest third", "middle third", "largest third")):
+        sel = tert == t
+        lines.append(f"| {name} | {int(sel.sum())} | {f['label'][sel].mean() * 100:.1f} % |")
+    lines += physics_rule(f)
+    if "visible_lever" in f:
+        lines += lever_rule_rows(f)
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m lightning_module.studies.grip_causes",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("dataset", type=Path, help="a recorded grasp dataset folder (index.csv and shards)")
+    ap.add_argument("--out", type=Path, default=None, help="also write the tables here (markdown)")
+    ap.add_argument("--split", choices=("known", "unknown", "all"), default="all",
+                    help="the samples of the known objects, of the unknown ones, or all (default)")
+    args = ap.parse_args(argv)
+    text = report(sample_features(args.dataset, args.split), args.dataset, args.split)
+    print(text)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"[grip-causes] wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
