@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 import pytorch_lightning as pl
 import torch
+from pytorch_lightning.overrides.distributed import UnrepeatedDistributedSampler
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from maniskill_tactile import keys
@@ -150,6 +151,10 @@ class GraspDataModule(pl.LightningDataModule):
         val_fraction: share of the fold's training rows held out (stratified, by the same dealing) as a validation
             split for checkpoint selection; 0 = none, and the validation loop only watches the test part.
         split_seed: seeds budget and folds; keep it fixed across modality sets so they share splits.
+        batch_size: the **global** batch, all processes together: under DDP each of the trainer's W processes
+            (``trainer.devices`` x ``trainer.num_nodes``) loads ``batch_size / W`` samples per step, so the
+            optimiser steps on the same number of samples on 1 or N devices (the paper's 32 is one such batch).
+            A batch_size not divisible by W is an error.
         num_workers: DataLoader processes, capped at the cores this process may use (`usable_cores`).
         norm_samples: training samples used to estimate per-modality, per-channel mean/std.
     """
@@ -169,6 +174,7 @@ class GraspDataModule(pl.LightningDataModule):
         self.norm_samples = norm_samples
         self.group_batches = bool(group_batches)
         self.train_set = self.val_set = self.test_set = self.unknown_set = None
+        self.world_size, self.rank = 1, 0  # of the fit these loaders feed: set by setup, reset by teardown
         _check_int("data.n_folds", n_folds, 1)
         _check_int("data.fold", fold, 0, n_folds - 1)
         _check_int("data.batch_size", batch_size, 1)
@@ -188,6 +194,12 @@ class GraspDataModule(pl.LightningDataModule):
                              "1/P for an integer P >= 2, e.g. 0.125")
 
     def setup(self, stage: str | None = None) -> None:
+        if self.trainer is not None:  # the Trainer calls setup in each of its processes
+            self.world_size, self.rank = self.trainer.world_size, self.trainer.global_rank
+            if self.batch_size % self.world_size:
+                raise ValueError(f"data.batch_size={self.batch_size} is the global batch (all processes together); "
+                                 f"it must be divisible by the trainer's {self.world_size} processes "
+                                 "(trainer.devices x trainer.num_nodes)")
         if self.train_set is not None:
             return  # idempotent: train() calls it before the Trainer does
         # the whole dataset, every shard (labels, rows, duplicates, keys and shapes), before a batch is drawn
@@ -241,9 +253,14 @@ class GraspDataModule(pl.LightningDataModule):
                 stats[m].update(log_mean=lx.mean(1).tolist(), log_std=lx.std(1).clamp_min(1e-6).tolist())
         return stats
 
-    def _loader(self, ds, shuffle: bool) -> DataLoader:
-        return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, num_workers=self.num_workers,
-                          pin_memory=self.pin_memory, persistent_workers=self.num_workers > 0)
+    def teardown(self, stage: str | None = None) -> None:
+        # loaders asked for after the fit (train.py's one-device evaluation) cover their whole split again
+        self.world_size, self.rank = 1, 0
+
+    def _loader(self, ds, shuffle: bool, sampler: Sampler | None = None) -> DataLoader:
+        return DataLoader(ds, batch_size=self.batch_size // self.world_size, shuffle=shuffle, sampler=sampler,
+                          num_workers=self.num_workers, pin_memory=self.pin_memory,
+                          persistent_workers=self.num_workers > 0)
 
     def train_dataloader(self) -> DataLoader:
         if self.group_batches:
@@ -255,7 +272,14 @@ class GraspDataModule(pl.LightningDataModule):
     def val_dataloader(self) -> DataLoader:
         # the validation split when there is one (checkpoint selection may use it); without one, the test part,
         # watched only: nothing is selected on it (train.py refuses checkpoint.select=best then; docs/training.md)
-        return self._loader(self.val_set if self.val_set is not None else self.test_set, shuffle=False)
+        ds = self.val_set if self.val_set is not None else self.test_set
+        sampler = None
+        if self.world_size > 1:  # Lightning's DistributedSampler would pad with repeats, counting them twice
+            if len(ds) < self.world_size:
+                raise ValueError(f"the validation loop's {len(ds)} rows cannot give each of the trainer's "
+                                 f"{self.world_size} processes one: raise data.val_fraction or use fewer devices")
+            sampler = UnrepeatedDistributedSampler(ds, num_replicas=self.world_size, rank=self.rank, shuffle=False)
+        return self._loader(ds, shuffle=False, sampler=sampler)
 
     def test_dataloader(self) -> DataLoader:
         return self._loader(self.test_set, shuffle=False)

@@ -1,10 +1,15 @@
-"""The LightningModule: FusionNet + BCEWithLogitsLoss + Adam; `/`-namespaced torchmetrics; predictions for eval."""
+"""The LightningModule: FusionNet + BCEWithLogitsLoss + Adam; `/`-namespaced torchmetrics; predictions for eval.
+
+Every epoch-level value is a torchmetrics state (sums and counts, or the gathered scores for AUROC) reduced over
+all processes when it is computed, so under DDP each rank logs the same ``val/loss`` (which
+``checkpoint.select=best`` monitors) and keeps the same epoch; step-level values are the rank's own batch."""
 
 from __future__ import annotations
 
 import pytorch_lightning as pl
 import torch
 from torch import nn
+from torchmetrics import MeanMetric
 from torchmetrics.classification import BinaryAccuracy, BinaryAUROC
 
 from .data import check_modalities
@@ -56,6 +61,8 @@ class GraspStabilityModule(pl.LightningModule):
                              force_scale=force_scale)
         self.augment = BatchAugment(**(augment or {}))
         self.loss_fn = nn.BCEWithLogitsLoss()
+        # losses as sample-weighted means: a rank's (or the last) smaller batch counts for its samples only
+        self.train_loss, self.val_loss, self.train_rank_loss = MeanMetric(), MeanMetric(), MeanMetric()
         self.train_acc = BinaryAccuracy()
         self.val_acc = BinaryAccuracy()
         self.val_auroc = BinaryAUROC()
@@ -77,20 +84,23 @@ class GraspStabilityModule(pl.LightningModule):
         loss, logits, y = self.model_step(batch, train=True)
         if self.hparams.rank_weight > 0:
             rank = pairwise_rank_loss(logits, y, batch["group"])
-            self.log("train/rank_loss", rank, on_step=False, on_epoch=True, batch_size=len(y))
+            self.train_rank_loss.update(rank.detach(), len(y))
+            self.log("train/rank_loss", self.train_rank_loss, on_step=False, on_epoch=True)
             loss = loss + self.hparams.rank_weight * rank
         self.train_acc(logits, y.int())
-        self.log("train/loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=len(y))
-        self.log("train/acc", self.train_acc, on_step=False, on_epoch=True, prog_bar=True, batch_size=len(y))
+        self.train_loss(loss.detach(), len(y))
+        self.log("train/loss", self.train_loss, on_step=True, on_epoch=True, prog_bar=True)
+        self.log("train/acc", self.train_acc, on_step=False, on_epoch=True, prog_bar=True)
         return loss
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         loss, logits, y = self.model_step(batch)
-        self.val_acc(logits, y.int())
-        self.val_auroc(logits, y.int())
-        self.log("val/loss", loss, prog_bar=True, batch_size=len(y))
-        self.log("val/acc", self.val_acc, prog_bar=True, batch_size=len(y))
-        self.log("val/auroc", self.val_auroc, batch_size=len(y))
+        self.val_loss.update(loss, len(y))
+        self.val_acc.update(logits, y.int())
+        self.val_auroc.update(logits, y.int())
+        self.log("val/loss", self.val_loss, prog_bar=True)
+        self.log("val/acc", self.val_acc, prog_bar=True)
+        self.log("val/auroc", self.val_auroc)
 
     def predict_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> dict:
         prob = torch.sigmoid(self.net(batch))

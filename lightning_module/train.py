@@ -5,11 +5,14 @@
 
 Each run writes into its Hydra output dir: ``metrics.json`` / ``metrics.csv`` (schema in docs/training.md),
 ``predictions.csv``, ``checkpoints/model.ckpt`` (the evaluated model: the last epoch, or with
-``checkpoint.select=best`` the epoch of lowest validation loss) and the Lightning CSV logs under ``csv/``.
+``checkpoint.select=best`` the epoch of lowest validation loss), ``checkpoints/last.ckpt`` (the full training
+state, what ``ckpt_path=last`` resumes from) and the loggers' files (``csv/`` by default). Callbacks and loggers
+come from the ``callbacks/`` and ``logger/`` config groups.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import logging
 import sys
@@ -24,9 +27,11 @@ import pytorch_lightning as pl
 import torch
 from hydra.experimental.callback import Callback
 from hydra.utils import instantiate
+from lightning_fabric.utilities.seed import _collect_rng_states, _set_rng_states
 from omegaconf import DictConfig, OmegaConf
-from pytorch_lightning.callbacks import ModelCheckpoint
-from pytorch_lightning.loggers import CSVLogger
+from pytorch_lightning.callbacks import EarlyStopping, ModelCheckpoint
+from pytorch_lightning.strategies import SingleDeviceStrategy
+from pytorch_lightning.utilities import rank_zero_only
 
 from maniskill_tactile import CONFIG_DIR
 from maniskill_tactile.dataset.layout import index_path
@@ -36,6 +41,35 @@ from .metrics import binary_metrics, flatten, held_out_selection, per_object
 from .module import GraspStabilityModule
 
 log = logging.getLogger(__name__)
+
+# the packages of the optional logger / callback classes, by class name, so a missing one is named before the run
+# folder is made (Lightning would raise only once the Trainer is built); a tuple: any one of them will do
+OPTIONAL_PACKAGES = {"TensorBoardLogger": ("tensorboard", "tensorboardX"), "WandbLogger": ("wandb",),
+                     "MLFlowLogger": ("mlflow",), "RichProgressBar": ("rich",)}
+
+
+class ResumeCheckpoint(ModelCheckpoint):
+    """``callbacks.last_checkpoint``: a ModelCheckpoint for the full training state (``checkpoints/last.ckpt``) that
+    also carries the global RNG states (torch, numpy, Python), which Lightning does not save. Restored on resume,
+    they make the shuffles, dropout and augmentation after an epoch-end checkpoint those of an uninterrupted run.
+    Its own class also gives it a state key apart from ``model_checkpoint``'s: Lightning keys a ModelCheckpoint's
+    state by monitor, mode and save triggers, which are the same for both with ``checkpoint.select=last``."""
+
+    def state_dict(self) -> dict[str, Any]:
+        rng = _collect_rng_states(include_cuda=torch.cuda.is_available())
+        if "numpy" in rng:  # a list, not an ndarray: the checkpoint stays loadable with torch.load(weights_only=True)
+            rng["numpy"] = tuple(x.tolist() if isinstance(x, np.ndarray) else x for x in rng["numpy"])
+        return {**super().state_dict(), "rng_states": rng}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        state_dict = dict(state_dict)
+        rng = state_dict.pop("rng_states", None)
+        if rng is not None:
+            if "numpy" in rng:
+                rng = {**rng, "numpy": tuple(np.asarray(x, dtype=np.uint32) if isinstance(x, list) else x
+                                             for x in rng["numpy"])}
+            _set_rng_states(rng)
+        super().load_state_dict(state_dict)
 
 
 def predict(trainer: pl.Trainer, module: GraspStabilityModule, loader) -> pd.DataFrame:
@@ -65,8 +99,9 @@ def train_counts(index: pd.DataFrame) -> dict[str, list[int]]:
 
 def check_config(cfg: DictConfig) -> None:
     """The values a run needs before it starts, checked without writing anything: the dataset folder
-    (``data.root`` holds an index.csv), the DataModule's arguments, the modality lists and ``checkpoint.select``.
-    Raises ValueError (FileNotFoundError for the dataset) naming the key."""
+    (``data.root`` holds an index.csv), the DataModule's arguments, the modality lists, ``checkpoint.select``,
+    ``callbacks.model_checkpoint``, ``ckpt_path`` and the packages of the chosen loggers and callbacks.
+    Raises ValueError (FileNotFoundError for a missing file, ModuleNotFoundError for a package) naming the key."""
     root = Path(cfg.data.root)
     if not index_path(root).is_file():
         raise FileNotFoundError(
@@ -78,6 +113,19 @@ def check_config(cfg: DictConfig) -> None:
                          f"{list(cfg.model.modalities)}: both should interpolate ${{modality.modalities}}")
     if cfg.checkpoint.get("select", "last") not in ("last", "best"):
         raise ValueError(f"checkpoint.select={cfg.checkpoint.select!r} is invalid; expected 'last' or 'best'")
+    if "model_checkpoint" not in (cfg.get("callbacks") or {}):
+        raise ValueError("callbacks.model_checkpoint is missing: it writes the evaluated checkpoints/model.ckpt; keep "
+                         "default in the list, e.g. callbacks=[default,early_stopping]")
+    ckpt_path = cfg.get("ckpt_path")
+    if ckpt_path not in (None, "last") and not Path(ckpt_path).is_file():
+        raise FileNotFoundError(f"ckpt_path={ckpt_path}: no such file; give a full-state checkpoint (a run's "
+                                "checkpoints/last.ckpt) or ckpt_path=last with the run's hydra.run.dir")
+    for group in ("logger", "callbacks"):
+        for name, c in (cfg.get(group) or {}).items():
+            packages = OPTIONAL_PACKAGES.get(str((c or {}).get("_target_", "")).rsplit(".", 1)[-1], ())
+            if packages and not any(importlib.util.find_spec(p) for p in packages):
+                raise ModuleNotFoundError(f"{group}.{name} ({c._target_}) needs the {packages[0]} package, which is "
+                                          f"not installed: pip install {packages[0]} (or leave {name} out of {group}=)")
     instantiate(cfg.data, _convert_="all")  # its __init__ checks every data.* value; it reads nothing yet
 
 
@@ -97,26 +145,35 @@ def train(cfg: DictConfig) -> dict:
     dm.setup("fit")  # the model needs the training split's normalisation statistics
     module: GraspStabilityModule = instantiate(cfg.model, in_channels=dm.in_channels, norm=dm.norm_stats,
                                                _convert_="all")
-    loggers = [CSVLogger(out, name="csv", version="")]
-    if cfg.logger.tensorboard:
-        from pytorch_lightning.loggers import TensorBoardLogger  # optional: needs the tensorboard package
-
-        loggers.append(TensorBoardLogger(out, name="tensorboard", version=""))
     select = cfg.checkpoint.get("select", "last")
-    if select == "best" and dm.val_set is None:
-        raise ValueError("checkpoint.select=best needs a validation split (data.val_fraction > 0, e.g. 0.125): "
-                         "without one the validation loop runs on the test part, and choosing on it would leak")
-    ckpt_dir = out / "checkpoints"
-    ckpt = ModelCheckpoint(dirpath=ckpt_dir, filename="model", monitor="val/loss" if select == "best" else None,
-                           mode="min", save_top_k=1, save_weights_only=cfg.checkpoint.weights_only,
-                           enable_version_counter=False)
-    trainer: pl.Trainer = instantiate(cfg.trainer, logger=loggers, callbacks=[ckpt])
+    # the evaluated checkpoint's monitor follows checkpoint.select: none keeps the last epoch, val/loss the best
+    callbacks = {name: instantiate(c, **({"monitor": "val/loss" if select == "best" else None}
+                                         if name == "model_checkpoint" else {}))
+                 for name, c in (cfg.get("callbacks") or {}).items() if c is not None}
+    ckpt = callbacks["model_checkpoint"]
+    choosers = ["checkpoint.select=best"] * (select == "best") + [
+        f"callbacks.{name}" for name, c in callbacks.items() if isinstance(c, EarlyStopping)]
+    if choosers and dm.val_set is None:
+        raise ValueError(f"{choosers[0]} needs a validation split (data.val_fraction > 0, e.g. 0.125): without one "
+                         "the validation loop runs on the test part, and choosing on it would leak")
+    resume = cfg.get("ckpt_path")
+    log_file = out / "csv" / "metrics.csv"
+    # a CSVLogger in a used folder deletes its metrics.csv: keep the interrupted run's (once, on rank 0)
+    if resume and rank_zero_only.rank == 0 and log_file.is_file():
+        log_file.rename(log_file.with_name(f"metrics.before_resume_{time.strftime('%Y-%m-%d_%H-%M-%S')}.csv"))
+    loggers = [instantiate(c) for c in (cfg.get("logger") or {}).values() if c is not None]
+    trainer: pl.Trainer = instantiate(cfg.trainer, logger=loggers or False, callbacks=list(callbacks.values()))
     if dm.group_batches and trainer.world_size > 1:
         raise ValueError("data.group_batches=true batches whole episodes on one device; it has no distributed "
                          f"sampler yet (trainer has {trainer.world_size} processes): use one device")
-    trainer.fit(module, datamodule=dm)
+    trainer.fit(module, datamodule=dm, ckpt_path=resume)  # "last": the newest last*.ckpt in a ModelCheckpoint dir
     epochs = trainer.current_epoch
-    ckpt_path = ckpt_dir / "model.ckpt"
+    distributed = not isinstance(trainer.strategy, SingleDeviceStrategy)  # DDP, on any number of devices
+    last = Path(cfg.callbacks.get("last_checkpoint", {}).get("dirpath", "")) / "last.ckpt"
+    if distributed and not epochs and last.is_file():  # ddp_spawn / ddp_fork ran the loops in child processes,
+        epochs = int(torch.load(last, map_location="cpu", weights_only=False)["epoch"]) + 1  # which keep the epoch
+    mc = cfg.callbacks.model_checkpoint  # its configured path, as metrics.json has always named it
+    ckpt_path = Path(mc.dirpath) / f"{mc.filename}.ckpt"
     if not ckpt_path.is_file():  # fast_dev_run disables checkpoint callbacks; keep the artefact anyway
         trainer.save_checkpoint(ckpt_path, weights_only=cfg.checkpoint.weights_only)
     best_epoch = None
@@ -125,7 +182,8 @@ def train(cfg: DictConfig) -> dict:
         module.load_state_dict(state["state_dict"])
         best_epoch = int(state["epoch"])
 
-    if trainer.world_size > 1:  # DDP: evaluate once, on one device, so every sample is counted exactly once
+    if distributed:  # evaluate once, on one device in this process, so every sample is counted exactly once
+        # (ddp_spawn / ddp_fork return no predictions to this process, even on one device)
         if trainer.global_rank != 0:
             return {}
         trainer = pl.Trainer(accelerator=cfg.trainer.accelerator, devices=1, precision=cfg.trainer.precision,
@@ -184,7 +242,7 @@ class CheckFirst(Callback):
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         try:
             check_config(config)
-        except (ValueError, FileNotFoundError) as e:
+        except (ValueError, FileNotFoundError, ModuleNotFoundError) as e:
             sys.exit(f"error: {e}")
 
 

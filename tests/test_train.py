@@ -431,7 +431,7 @@ def test_help_lists_the_training_groups_only(tmp_path):
     assert done.returncode == 0, done.stderr
     listed = done.stdout.split("== Configuration groups ==")[1].split("== Config ==")[0]
     groups = [line.split(":")[0] for line in listed.splitlines() if ": " in line]
-    assert groups == ["data", "modality", "model", "trainer", "experiment"]  # not the collection's objects, planner
+    assert groups == ["data", "modality", "model", "trainer", "callbacks", "logger", "experiment"]  # not objects, planner
     assert "experiment: cpu_ablation, cpu_regularised, cpu_small, paper, paper_ablation" in listed
 
 

@@ -4,6 +4,8 @@ defaults:
   - modality: vision_depth_touch_both
   - model: resnet18_fusion
   - trainer: default
+  - callbacks: default  # checkpoints/model.ckpt + last.ckpt; more: callbacks=[default,early_stopping,lr_monitor]
+  - logger: csv         # csv/metrics.csv; more: logger=[csv,tensorboard] (also wandb, mlflow: offline)
   - _self_
   - experiment: null
 
@@ -11,11 +13,10 @@ seed: 0              # training seed (init, shuffling); splits use data.split_se
 image_size: 224      # square side the trunks see; 64 / 112 for CPU runs
 torch_threads: null  # e.g. 2 on a shared CPU
 output_dir: ${hydra:runtime.output_dir}
-logger:
-  tensorboard: false  # CSV logs are always written
 checkpoint:
-  weights_only: true  # no optimizer state: ~45 MB per trunk
+  weights_only: true  # model.ckpt without optimizer state (~45 MB per trunk); last.ckpt always holds the full state
   select: last        # last | best (lowest val/loss on the validation split; needs data.val_fraction > 0)
+ckpt_path: null       # resume: a full-state checkpoint, or last = <output_dir>/checkpoints/last.ckpt (fresh if none)
 
 hydra:
   help:  # only this command's groups: conf/ also holds the collection groups (collect.yaml's help lists those)
@@ -26,7 +27,7 @@ hydra:
       == Configuration groups ==
       Compose your configuration from those groups (group=option)
 
-      ${groups_help:data,modality,model,trainer,experiment}
+      ${groups_help:data,modality,model,trainer,callbacks,logger,experiment}
 
       == Config ==
       Override anything in the config (foo.bar=value)

@@ -8,7 +8,7 @@ n_folds: 3
 test_fraction: 0.2    # fold k tests on the k-th of 1/test_fraction stratified parts
 val_fraction: 0.0     # 1/P of the training rows held out for checkpoint.select=best (0.125 -> 70/10/20); 0 = none
 split_seed: 0         # the same for every modality set, so they share splits
-batch_size: 32
+batch_size: 32        # global, all processes together: each of W = devices x num_nodes DDP processes loads 32 / W
 num_workers: 4        # DataLoader processes; capped at the cores this process may use
 norm_samples: 256
 pin_memory: false
