@@ -16,7 +16,7 @@ from maniskill_tactile.dataset.layout import CARD, meta_dir
 
 from .backends import check_attempt_cfg, check_objects
 from .finalize import Summary, finalize, write_object_selection
-from .lock import DatasetLock
+from .lock import LOCK_EXPIRY_S, DatasetLock
 from .runner import run_objects
 from .settings import STAGES, RunOptions, Settings
 
@@ -62,7 +62,8 @@ def options_from_cfg(cfg: DictConfig) -> RunOptions:
     """The parent's options of a composed ``collect.yaml`` (validated: `ConfigError` names a bad key)."""
     return RunOptions(objects=_plain(cfg.objects.ids), stage=cfg.stage, workers=cfg.workers, shard=cfg.shard,
                       num_shards=cfg.num_shards, num_samples=cfg.num_samples, repair=cfg.repair,
-                      progress=cfg.progress, balance=_plain(cfg.balance))  # fmt: skip
+                      progress=cfg.progress, balance=_plain(cfg.balance), break_lock=cfg.get("break_lock", False),
+                      lock_expiry_s=cfg.get("lock_expiry_s", LOCK_EXPIRY_S))  # fmt: skip
 
 
 def shard_objects(objects: list[str], shard: int, num_shards: int) -> list[str]:
@@ -101,7 +102,7 @@ def collect(cfg: DictConfig, command: str | None = None) -> Summary | None:
     root.mkdir(parents=True, exist_ok=True)
     command = command or _command_line()
     config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
-    with DatasetLock(root, opts.shard, opts.num_shards, stage, command):
+    with DatasetLock(root, opts.shard, opts.num_shards, stage, command, opts.lock_expiry_s, opts.break_lock):
         if stage != "merge":
             mine = shard_objects(objects, opts.shard, opts.num_shards)
             meta = meta_dir(root)

@@ -14,6 +14,8 @@ from pathlib import Path
 
 from maniskill_tactile.dataset.shards import COMPRESSION
 
+from .lock import LOCK_EXPIRY_S
+
 STAGES = ("all", "select", "collect", "merge")
 SPLITS = ("known", "unknown")
 
@@ -23,7 +25,10 @@ class ConfigError(ValueError):
 
     def __init__(self, key: str, value: object, expected: str):
         super().__init__(f"collect config: {key}={value!r} is invalid; expected {expected}")
-        self.key, self.value = key, value
+        self.key, self.value, self.expected = key, value, expected
+
+    def __reduce__(self):  # a launcher (joblib, submitit, Ray) pickles a job's error back to the sweep
+        return type(self), (self.key, self.value, self.expected)
 
 
 def _number(key: str, value: object, expected: str) -> float:
@@ -168,6 +173,10 @@ class RunOptions:
     """``repair``: set damaged shards aside at the merge."""
     progress: bool = True
     """``progress``: tqdm bars."""
+    break_lock: bool = False
+    """``break_lock``: take over the conflicting locks of other hosts, fresh or not (collect.lock)."""
+    lock_expiry_s: float | None = LOCK_EXPIRY_S
+    """``lock_expiry_s``: another host's lock whose heartbeat is older is stale (>= 1 second, or None: never)."""
     balance: dict = field(default_factory=dict)
     """``balance``: max_per_object (>= 1), unknown_below (>= 0 or null), split or unknown_objects."""
 
@@ -188,6 +197,9 @@ class RunOptions:
             put("num_samples", as_int("num_samples", self.num_samples, 1))
         put("repair", as_bool("repair", self.repair))
         put("progress", as_bool("progress", self.progress))
+        put("break_lock", as_bool("break_lock", self.break_lock))
+        if self.lock_expiry_s is not None:
+            put("lock_expiry_s", as_float("lock_expiry_s", self.lock_expiry_s, 1.0))  # the holder beats every min(30 s, expiry / 5)
         self._check_balance(dict(self.balance or {}))
 
     def _check_balance(self, b: dict) -> None:

@@ -14,6 +14,10 @@ num_shards: 1       # ... objects[shard::num_shards]; then run stage=merge once
 seed: 0             # base seed; every attempt's seed is derived from (seed, stage, object, scale, attempt)
 repair: false       # merge: set damaged shards aside and index the intact ones
 progress: true
+# another host's lock (its pid cannot be checked from here) is stale once its heartbeat, refreshed every 30 s by the
+# running job, is this old (null: never); a lock of this host is stale as soon as its process is gone
+lock_expiry_s: 600
+break_lock: false   # true: take over other hosts' locks at once, fresh or not (never a live process of this host)
 
 selection:
   enabled: true

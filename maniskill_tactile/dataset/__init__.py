@@ -5,5 +5,7 @@
 - `shards`: the one shard writer, the header check, `read_shard_info`, `ShardReader`;
 - `index`: the one ``index.csv`` reader (a validated DataFrame) and writer;
 - `attempts`: attempt-metadata rows (object-selection CSVs, rejected sidecars);
-- `card`, `viewer`, `candidates`: the dataset card, a sample grid, grasp-selection candidates as a dataset.
+- `card`, `viewer`, `candidates`: the dataset card, a sample grid, grasp-selection candidates as a dataset;
+- `export`: the dataset as a Hugging Face `datasets` dataset or a parquet index (``python -m
+  maniskill_tactile.dataset.export``, extra ``export``).
 """
