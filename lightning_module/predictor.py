@@ -33,7 +33,10 @@ class CheckpointError(ValueError):
 
     def __init__(self, path: Path, why: str):
         super().__init__(f"checkpoint {path}: {why}")
-        self.path = Path(path)
+        self.path, self.why = Path(path), why
+
+    def __reduce__(self):  # a launcher (joblib, submitit, Ray) pickles a job's error back to the sweep
+        return type(self), (self.path, self.why)
 
 
 def read_checkpoint(path: str | Path) -> dict:

@@ -31,7 +31,10 @@ class CorruptShardError(ValueError):
             f"corrupt or incomplete shard {path}: {why}. Re-run with repair=true (or --repair) to set it aside "
             "and rebuild the index from the intact shards; re-running the collect command then re-collects it."
         )
-        self.path = Path(path)
+        self.path, self.why = Path(path), why
+
+    def __reduce__(self):  # a launcher (joblib, submitit, Ray) pickles a job's error back to the sweep
+        return type(self), (self.path, self.why)
 
 
 def _as_h5_array(v) -> np.ndarray:

@@ -52,6 +52,9 @@ class DatasetError(ValueError):
         super().__init__(f"dataset {root} failed validation ({len(problems)} problems):\n  {shown}{more}")
         self.root, self.problems = Path(root), problems
 
+    def __reduce__(self):  # a launcher (joblib, submitit, Ray) pickles a job's error back to the sweep
+        return type(self), (self.root, self.problems)
+
 
 @dataclass
 class ShardSummary:
