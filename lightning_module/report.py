@@ -121,10 +121,16 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
     return mean, std
 
 
-def _pct(mean: float, std: float | None = None) -> str:
-    if math.isnan(mean):
+def missing(v) -> bool:
+    """No value: None or NaN (a CSV's empty cell)."""
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
+def fmt_pct(mean: float | None, std: float | None = None) -> str:
+    """A share as a percentage with one decimal ("84.2", or "84.2 ± 2.8" with a std); "–" when there is none."""
+    if missing(mean):
         return "–"
-    return f"{100 * mean:.1f}" if std is None else f"{100 * mean:.1f} ± {100 * std:.1f}"
+    return f"{100 * mean:.1f}" if missing(std) else f"{100 * mean:.1f} ± {100 * std:.1f}"
 
 
 def _at_largest_n(runs: list[dict]) -> dict[str, list[dict]]:
@@ -346,16 +352,19 @@ BASELINES_NOTE = (
     "\"–\": the runs have no predictions.csv or no `train_counts` (written before the baselines were added).\n")
 
 
-def _ci(lo, hi) -> str:
-    if lo is None or hi is None or math.isnan(lo) or math.isnan(hi):
+def fmt_ci(lo, hi, sep: str = "–") -> str:
+    """An interval of shares in percent ("80.3–87.6"); "–" when it has no bounds."""
+    if missing(lo) or missing(hi):
         return "–"
-    return f"{100 * lo:.1f}–{100 * hi:.1f}"
+    return f"{100 * lo:.1f}{sep}{100 * hi:.1f}"
 
 
-def _pp(diff, lo, hi) -> str:
-    if diff is None or math.isnan(diff):
+def fmt_pp(diff, lo=None, hi=None) -> str:
+    """A difference of shares in percentage points with its interval ("+29.1 [+23.8, +34.1]"; without bounds the
+    difference alone); "–" when there is none."""
+    if missing(diff):
         return "–"
-    return f"{100 * diff:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+    return f"{100 * diff:+.1f}" + ("" if missing(lo) or missing(hi) else f" [{100 * lo:+.1f}, {100 * hi:+.1f}]")
 
 
 def _within(r) -> str:
@@ -372,8 +381,8 @@ def _baselines_md(bl: pd.DataFrame, rows: str, best: str) -> str:
     if bl.empty:
         return ""
     table = _md_table(bl, {"baseline": lambda r: r["label"], "N": lambda r: str(r["n_samples"]),
-                           "folds": lambda r: str(r["folds"]), "accuracy": lambda r: _pct(r["acc_mean"], r["acc_std"]),
-                           "95 % CI (objects)": lambda r: _ci(r["ci_lo"], r["ci_hi"]),
+                           "folds": lambda r: str(r["folds"]), "accuracy": lambda r: fmt_pct(r["acc_mean"], r["acc_std"]),
+                           "95 % CI (objects)": lambda r: fmt_ci(r["ci_lo"], r["ci_hi"]),
                            "fitted on each fold's training rows": lambda r: r["fitted"] or "–"})
     return f"\nBaselines on the {rows} of {best}'s folds:\n\n{table}"
 
@@ -404,36 +413,36 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
           "Paper = Chumbley et al., CRV 2022 (PyBullet + TACTO, 10,000 samples, 224 px); shown for reference only.\n",
           "\n## Table I — known objects, accuracy (%) at the largest N\n\n",
           _md_table(t1, {"modality": lambda r: r["label"], "N": lambda r: str(r["n_samples"]),
-                         "folds": lambda r: str(r["folds"]), "ours": lambda r: _pct(r["acc_mean"], r["acc_std"]),
-                         "95 % CI (objects)": lambda r: _ci(r["ci_lo"], r["ci_hi"]),
-                         "per-object majority": lambda r: _pct(r["object_majority_acc"]),
-                         "− per-object majority (pp) [95 % CI]": lambda r: _pp(
+                         "folds": lambda r: str(r["folds"]), "ours": lambda r: fmt_pct(r["acc_mean"], r["acc_std"]),
+                         "95 % CI (objects)": lambda r: fmt_ci(r["ci_lo"], r["ci_hi"]),
+                         "per-object majority": lambda r: fmt_pct(r["object_majority_acc"]),
+                         "− per-object majority (pp) [95 % CI]": lambda r: fmt_pp(
                              r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
                          "within-object AUROC (pairs)": lambda r: _within(r),
                          "test samples": lambda r: _count(r["n_distinct"]),
-                         "balanced acc": lambda r: _pct(r["balanced_acc_mean"]), "AUROC": lambda r: _pct(r["auroc_mean"]),
-                         "paper's": lambda r: _pct(r["paper_acc_mean"], r["paper_acc_std"])}),
+                         "balanced acc": lambda r: fmt_pct(r["balanced_acc_mean"]), "AUROC": lambda r: fmt_pct(r["auroc_mean"]),
+                         "paper's": lambda r: fmt_pct(r["paper_acc_mean"], r["paper_acc_std"])}),
           _baselines_md(bl_known, "test rows", t1["label"][0] if len(t1) else ""),
           BASELINES_NOTE,
           "\n## Table II — per-object accuracy (%) of the three best sets\n\n",
           _md_table(t2.reset_index(), {"object": lambda r: r["object_id"],
-                                       **{c: (lambda r, c=c: _count(r[c]) if c == "test samples" else _pct(r[c]))
+                                       **{c: (lambda r, c=c: _count(r[c]) if c == "test samples" else fmt_pct(r[c]))
                                           for c in t2.columns}}),
           "\nBeside the sets, on the test rows of the best set's folds: each object's distinct test samples, its "
           "share of successes, and the baselines' accuracy (mean over folds).\n" if "test samples" in t2 else "",
           "\n## Table III — unknown objects, accuracy (%)\n\n"]
     if len(t3):
         md.append(_md_table(t3, {"modality": lambda r: r["label"], "N": lambda r: str(r["n_samples"]),
-                                 "ours": lambda r: _pct(r["acc_mean"], r["acc_std"]),
-                                 "95 % CI (objects)": lambda r: _ci(r.get("ci_lo"), r.get("ci_hi")),
-                                 "always-majority": lambda r: _pct(r.get("always_majority_acc", float("nan"))),
-                                 "− always-majority (pp) [95 % CI]": lambda r: _pp(
+                                 "ours": lambda r: fmt_pct(r["acc_mean"], r["acc_std"]),
+                                 "95 % CI (objects)": lambda r: fmt_ci(r.get("ci_lo"), r.get("ci_hi")),
+                                 "always-majority": lambda r: fmt_pct(r.get("always_majority_acc", float("nan"))),
+                                 "− always-majority (pp) [95 % CI]": lambda r: fmt_pp(
                                      r.get("minus_always_majority"), r.get("minus_always_majority_lo"),
                                      r.get("minus_always_majority_hi")),
                                  "within-object AUROC (pairs)": lambda r: _within(r),
                                  "distinct samples": lambda r: _count(r.get("n_distinct")),
                                  "model evaluations": lambda r: str(r["n"]),
-                                 "paper's (avg)": lambda r: _pct(r["paper_acc_mean"])}))
+                                 "paper's (avg)": lambda r: fmt_pct(r["paper_acc_mean"])}))
         md.append(_baselines_md(bl_unknown, "unknown-object samples", t3["label"][0]))
         md.append("\n*Model evaluations*: every fold's model sees every unknown sample, so the samples are counted "
                   "once per fold; the interval resamples the unknown objects (few objects: a wide, rough interval).\n")
@@ -472,7 +481,7 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
             interval = gain_interval(s)
             also = ", ".join(also_chooses(s.get("skip_reasons"))) or "–"
             for split, v in s["splits"].items():
-                extra = " | ".join(_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))
+                extra = " | ".join(fmt_pct(v[c]) if c in v else "–" for c in ("filter_success", "random_success", "oracle_success"))
                 md.append(f"| {name} | {split} | {s.get('k', '?')} | {s.get('margin', 0.0)} | {also} | {v['episodes']} | "
                           f"{_gain_cells(v, interval.get(split))} | {extra} |\n")
         if pooled:
@@ -490,7 +499,7 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                       "|---|---|" + "---|" * len(margins) + "\n")
             for p, sw in sweeps:
                 for split, v in sw.items():
-                    md.append(f"| {p.parent.name} | {split} | " + " | ".join(_pct(v[m]) if m in v else "–" for m in margins) + " |\n")
+                    md.append(f"| {p.parent.name} | {split} | " + " | ".join(fmt_pct(v[m]) if m in v else "–" for m in margins) + " |\n")
         md += _member_replays([(p, s) for p, s in results if replayable(s)])
         md += _gentle_table(results)
     if dataset is not None:
@@ -515,16 +524,16 @@ def _gentle_table(results: list[tuple[Path, dict]]) -> list[str]:
     for p, split, g, s in rows:
         forces = ", ".join(f"{f:g}" for f in s["hold_forces"])
         objective = s.get("objective", "likely") + (f" (τ {s['tau']})" if s.get("objective") == "gentle" else "")
-        md.append(f"| {p.parent.name} | {split} | {forces} | {objective} | {g['episodes']} | {_pct(g['chosen_success'])} "
-                  f"| {g['chosen_force']:.2f} | {_pct(g['likely_success'])} | {g['likely_force']:.2f} "
-                  f"| {_pct(g['strongest_success'])} | {g['strongest_force']:.2f} | {100 * g['force_saving']:.0f} % |\n")
+        md.append(f"| {p.parent.name} | {split} | {forces} | {objective} | {g['episodes']} | {fmt_pct(g['chosen_success'])} "
+                  f"| {g['chosen_force']:.2f} | {fmt_pct(g['likely_success'])} | {g['likely_force']:.2f} "
+                  f"| {fmt_pct(g['strongest_success'])} | {g['strongest_force']:.2f} | {100 * g['force_saving']:.0f} % |\n")
     return md
 
 
 def _gain_cells(v: dict, interval: tuple[float, float] | None) -> str:
     """Markdown cells "planner | predictor | gain (pp) | gain 95 % CI" of one split of a selection result."""
     ci = "–" if interval is None else "{:+.1f} to {:+.1f}".format(*(100 * x for x in interval))
-    return (f"{_pct(v['planner_success'])} | {_pct(v['predictor_success'])} | "
+    return (f"{fmt_pct(v['planner_success'])} | {fmt_pct(v['predictor_success'])} | "
             f"{100 * (v['predictor_success'] - v['planner_success']):+.1f} | {ci}")
 
 
@@ -556,7 +565,7 @@ def _member_replays(results: list[tuple[Path, dict]]) -> list[str]:
                 interval = gain_interval(r)
                 for split, v in r["splits"].items():
                     md.append(f"| {p.parent.name} | {split} | {name} | {k} | {v['episodes']} | "
-                              f"{_gain_cells(v, interval[split])} | {_pct(v['oracle_success'])} |\n")
+                              f"{_gain_cells(v, interval[split])} | {fmt_pct(v['oracle_success'])} |\n")
     return md
 
 

@@ -14,10 +14,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import math
 from pathlib import Path
 
 import pandas as pd
+
+from lightning_module.report import fmt_ci, fmt_pct, fmt_pp, missing
 
 SELECTION_SEEDS = (27, 28, 29, 30)  # the every-arm table: the second force-table test's scenes
 FORCE_TABLE_TESTS = {"seeds 23–26": (23, 24, 25, 26), "seeds 27–30": (27, 28, 29, 30)}
@@ -25,28 +26,8 @@ TOUCH_GATE = 1.3  # chosen on the calibration runs' squeeze-test captures, befor
 STRONGEST_N = 8.0
 
 
-def _nan(v) -> bool:
-    return v is None or (isinstance(v, float) and math.isnan(v))
-
-
-def _pct(v, std=None) -> str:
-    if _nan(v):
-        return "–"
-    return f"{100 * v:.1f}" if _nan(std) else f"{100 * v:.1f} ± {100 * std:.1f}"
-
-
-def _pp(v, lo=None, hi=None) -> str:
-    if _nan(v):
-        return ""
-    return f"{100 * v:+.1f}" + ("" if _nan(lo) else f" [{100 * lo:+.1f}, {100 * hi:+.1f}]")
-
-
-def _ci(lo, hi, sep="–") -> str:
-    return "–" if _nan(lo) else f"{100 * lo:.1f}{sep}{100 * hi:.1f}"
-
-
 def _auroc(v) -> str:
-    return "" if _nan(v) else f"{v:.2f}"
+    return "" if missing(v) else f"{v:.2f}"
 
 
 def md_table(header: list[str], rows: list[list[str]]) -> str:
@@ -73,19 +54,19 @@ def grip_study(folder: Path) -> dict[str, str]:
         fitted = r["fitted"] if isinstance(r["fitted"], str) else ""
         return f"*{r['label']}*" + (f" ({fitted.removeprefix('every fold: ')})" if fitted.startswith("every fold") else "")
 
-    rows = [[r["label"], _pct(r["acc_mean"], r["acc_std"]), _ci(r["ci_lo"], r["ci_hi"]),
-             _pp(r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
+    rows = [[r["label"], fmt_pct(r["acc_mean"], r["acc_std"]), fmt_ci(r["ci_lo"], r["ci_hi"]),
+             fmt_pp(r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
              _auroc(r["within_auroc"])] for _, r in t1.iterrows()]
-    rows += [[baseline_label(r), _pct(r["acc_mean"], r["acc_std"]), _ci(r["ci_lo"], r["ci_hi"]), "", "0.5"]
+    rows += [[baseline_label(r), fmt_pct(r["acc_mean"], r["acc_std"]), fmt_ci(r["ci_lo"], r["ci_hi"]), "", "0.5"]
              for _, r in known.iterrows()]
-    rows += [[f"*{r['label']}*", _pct(r["acc"]), _ci(r["ci_lo"], r["ci_hi"]), "", ""] for _, r in physics.iterrows()]
+    rows += [[f"*{r['label']}*", fmt_pct(r["acc"]), fmt_ci(r["ci_lo"], r["ci_hi"]), "", ""] for _, r in physics.iterrows()]
     table1 = md_table(["set", "ours (3 folds)", "95 % CI (objects)", "− per-object majority (pp) [95 % CI]",
                        "within-object AUROC"], rows)
 
-    rows = [[r["label"], _pct(r["acc_mean"], r["acc_std"]), _ci(r["ci_lo"], r["ci_hi"]),
-             _pp(r["minus_always_majority"], r["minus_always_majority_lo"], r["minus_always_majority_hi"]),
+    rows = [[r["label"], fmt_pct(r["acc_mean"], r["acc_std"]), fmt_ci(r["ci_lo"], r["ci_hi"]),
+             fmt_pp(r["minus_always_majority"], r["minus_always_majority_lo"], r["minus_always_majority_hi"]),
              _auroc(r["within_auroc"])] for _, r in t3.iterrows()]
-    rows += [[baseline_label(r), _pct(r["acc_mean"], r["acc_std"]), _ci(r["ci_lo"], r["ci_hi"]), "", "0.5"]
+    rows += [[baseline_label(r), fmt_pct(r["acc_mean"], r["acc_std"]), fmt_ci(r["ci_lo"], r["ci_hi"]), "", "0.5"]
              for _, r in unknown.iterrows()]
     table3 = md_table(["set", "ours (3 folds)", "95 % CI (objects)", "− always-majority (pp) [95 % CI]",
                        "within-object AUROC"], rows)
@@ -93,13 +74,13 @@ def grip_study(folder: Path) -> dict[str, str]:
     labels = dict(zip(t1["modality"], t1["label"], strict=True))
     sizes = sorted(curve["n_samples"].unique())
     by = curve.set_index(["modality", "n_samples"])["acc_mean"]
-    rows = [[labels[m]] + [_pct(by.get((m, n), float("nan"))) for n in sizes] for m in t1["modality"]]
+    rows = [[labels[m]] + [fmt_pct(by.get((m, n), float("nan"))) for n in sizes] for m in t1["modality"]]
     vs_n = md_table(["set"] + [f"N = {n}" for n in sizes], rows)
 
-    rows = [[r["label"], f"{_pct(r['acc_mean'], r['acc_std'])} [{_ci(r['ci_lo'], r['ci_hi'], ', ')}]",
-             _pp(r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
-             _auroc(r["within_auroc"]), _pct(r["unknown_acc"]),
-             _pp(r["minus_always_majority"], r["minus_always_majority_lo"], r["minus_always_majority_hi"])]
+    rows = [[r["label"], f"{fmt_pct(r['acc_mean'], r['acc_std'])} [{fmt_ci(r['ci_lo'], r['ci_hi'], ', ')}]",
+             fmt_pp(r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
+             _auroc(r["within_auroc"]), fmt_pct(r["unknown_acc"]),
+             fmt_pp(r["minus_always_majority"], r["minus_always_majority_lo"], r["minus_always_majority_hi"])]
             for _, r in reg.iterrows()]
     regularised = md_table(["set (N = 990)", "known [95 % CI, objects]", "− per-object majority (55.1)",
                             "within-object AUROC", "unknown", "− always-majority (50.4)"], rows)
@@ -131,7 +112,7 @@ def every_arm(folder: Path) -> tuple[dict, str]:
     for split, rows in tab.items():
         body = [[r["row"], f"{100 * r['success'][0]:.1f} % [{100 * r['success'][1]:.1f}, {100 * r['success'][2]:.1f}]",
                  "–" if r["force"] is None else f"{r['force']:.2f} N",
-                 "" if r["row"] == "predictor" else _pp(*r["predictor_gain"]) + " pp"] for r in rows]
+                 "" if r["row"] == "predictor" else fmt_pp(*r["predictor_gain"]) + " pp"] for r in rows]
         out.append(f"{split} objects, {rows[0]['episodes']} episodes:\n\n"
                    + md_table(["arm", "lift success [95 % CI]", "mean force", "predictor minus it [95 % CI]"], body))
     return tab, "\n\n".join(out)
@@ -156,9 +137,9 @@ def force_table_tests(folder: Path) -> str:
         r = go.replay_deployable(result, taus=(0.9,), rules={"force_table": rule}, touch_gate=TOUCH_GATE)["known"]
         for arm in (f"force_table, direct close, touch gate {TOUCH_GATE:g}", "force_table, direct close"):
             success, force, gain, lo, hi = r["rules"][arm][0.9]
-            rows.append([name, str(r["episodes"]), _pct(r["strongest"]),
+            rows.append([name, str(r["episodes"]), fmt_pct(r["strongest"]),
                          "closing straight" + (f", touch gate {TOUCH_GATE:g}" if "gate" in arm else ""),
-                         _pct(success), f"{force:.2f} N", _pp(gain, lo, hi), f"{100 * (1 - force / STRONGEST_N):.1f} %"])
+                         fmt_pct(success), f"{force:.2f} N", fmt_pp(gain, lo, hi), f"{100 * (1 - force / STRONGEST_N):.1f} %"])
     return md_table(["test", "known episodes", "strongest fixed (8 N)", "force table", "success", "mean force",
                      "vs strongest fixed (pp) [95 % CI]", "force saved"], rows)
 
@@ -172,8 +153,8 @@ def headroom(folder: Path) -> str:
         kind = "restore_k8" if seeds == (1, 2) else "restore"
         for path, s in zip(_runs(folder, kind, seeds), seeds, strict=True):
             for k, r in room(read_result(path), ks)["known"].items():
-                rows.append([str(s), str(k), _pct(r["first_valid"]), _pct(r["oracle"]),
-                             _pp(r["oracle"] - r["first_valid"]) + " pp", _pct(r["oracle_valid"])])
+                rows.append([str(s), str(k), fmt_pct(r["first_valid"]), fmt_pct(r["oracle"]),
+                             fmt_pp(r["oracle"] - r["first_valid"]) + " pp", fmt_pct(r["oracle_valid"])])
     return md_table(["seed", "K", "first valid", "oracle", "headroom over first valid", "oracle among touch-valid"],
                     rows)
 
@@ -186,8 +167,8 @@ def grasp_selection(folder: Path) -> dict[str, str]:
 
 def demo(folder: Path) -> dict[str, str]:
     t = _csv(folder, "table1.csv")
-    rows = [[r["label"] if r["modality"] != "object_majority" else f"*{r['label']}*", _pct(r["acc_mean"], r["acc_std"]),
-             _pp(r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
+    rows = [[r["label"] if r["modality"] != "object_majority" else f"*{r['label']}*", fmt_pct(r["acc_mean"], r["acc_std"]),
+             fmt_pp(r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
              _auroc(r["within_auroc"])] for _, r in t.iterrows()]
     return {"Table I": md_table(["set", "accuracy (3 folds)", "− per-object majority (pp) [95 % CI]",
                                  "within-object AUROC"], rows)}
