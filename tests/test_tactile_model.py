@@ -339,6 +339,35 @@ def test_batch_of_n_equals_n_single_runs():
         assert torch.equal(model.render_rgb(single, CFG, g), rgb_b[i : i + 1])
 
 
+def test_groups_solve_and_draw_each_batch_as_its_own_call():
+    # the sensor passes all pads at once (groups / noise_draws); each pad must get the numbers of its own call,
+    # which one joint batch does not always give (it keeps stepping a pad that has converged)
+    g = torch.Generator().manual_seed(0)
+    x, y = model.pixel_centers(CFG, dtype=torch.float64)
+    yy, xx = torch.meshgrid(y, x, indexing="ij")
+    joint_differs = 0
+    for case in range(200):
+        maps = []
+        for _ in range(2):
+            r = float(torch.rand(1, generator=g)) * 0.05 + 0.003
+            cx, cy = ((torch.rand(2, generator=g) - 0.5) * 0.02).tolist()
+            d = ((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * r)
+            d = d + torch.rand(d.shape, generator=g, dtype=torch.float64) * 1e-5 * (case % 2)
+            maps.append(torch.where(d < 0.003, d, torch.full_like(d, math.inf)).float())
+        dist, forces = torch.stack(maps), torch.rand(2, generator=g) * 10
+        alone = torch.cat([model.deformation_from_distance(dist[k : k + 1], forces[k : k + 1], CFG) for k in range(2)])
+        assert torch.equal(model.deformation_from_distance(dist, forces, CFG, groups=2), alone), case
+        joint_differs += not torch.equal(model.deformation_from_distance(dist, forces, CFG), alone)
+        if case % 20 == 0:
+            g1, g2 = torch.Generator().manual_seed(case), torch.Generator().manual_seed(case)
+            rgb = model.render_rgb(alone, CFG, g1, noise_draws=2)
+            assert torch.equal(rgb, torch.cat([model.render_rgb(alone[k : k + 1], CFG, g2) for k in range(2)]))
+            assert torch.equal(g1.get_state(), g2.get_state())
+    assert joint_differs > 0  # the test can tell grouped from joint solving
+    with pytest.raises(ValueError, match="groups=2"):
+        model.deformation_from_distance(far(3), torch.ones(3), CFG, groups=2)
+
+
 def test_noise_uses_only_the_passed_generator():
     state = torch.random.get_rng_state()
     a = model.render_rgb(torch.zeros(1, H, W), CFG, torch.Generator().manual_seed(5))

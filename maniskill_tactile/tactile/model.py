@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 
 
 def deformation_from_distance(
-    distance: torch.Tensor, force: torch.Tensor, cfg: TactileSensorConfig
+    distance: torch.Tensor, force: torch.Tensor, cfg: TactileSensorConfig, groups: int = 1
 ) -> torch.Tensor:
     """How far the gel is pushed in, ``[N, H, W]`` metres, by the gel model ``cfg.gel_model``.
 
@@ -47,6 +47,8 @@ def deformation_from_distance(
     Args:
         distance: ``[N, H, W]`` metres from the undeformed gel surface (``inf`` = nothing there).
         force: ``[N]`` normal force on the pad, newtons.
+        groups: the maps are that many equal consecutive batches, each solved as its own call would solve it
+            (``approach_from_force``; the sensor passes all its pads at once, one batch per pad).
     """
     if distance.dim() != 3:
         raise ValueError(f"distance must be [N, H, W], got shape {tuple(distance.shape)}")
@@ -61,13 +63,15 @@ def deformation_from_distance(
     if cfg.gel_model == "tacto":
         delta = cfg.indentation(force)
     else:
-        delta = approach_from_force(distance, force, cfg.gel_stiffness, cfg.pixel_size**2, cfg.max_indentation)
+        delta = approach_from_force(distance, force, cfg.gel_stiffness, cfg.pixel_size**2, cfg.max_indentation,
+                                    groups)
         delta = delta * (force >= max(cfg.min_force, 1e-12))
     return (delta.to(distance.dtype)[:, None, None] - distance).clamp(min=0.0)
 
 
 def approach_from_force(
-    distance: torch.Tensor, force: torch.Tensor, stiffness: float, pixel_area: float, max_approach: float
+    distance: torch.Tensor, force: torch.Tensor, stiffness: float, pixel_area: float, max_approach: float,
+    groups: int = 1,
 ) -> torch.Tensor:
     """``[N]`` rigid approach ``delta`` (m) of an elastic-foundation gel carrying ``force``, exact per row.
 
@@ -80,12 +84,17 @@ def approach_from_force(
     no longer changes: each step is ``delta = (V + S) / m`` with ``m`` the pixels nearer than the current delta,
     ``S`` their summed distance and ``V = force / (stiffness * pixel_area)``. It needs a handful of passes over
     the maps (a sort of the candidate pixels would be exact too, but torch's CPU sort is several times slower).
+    A batch stops when no row's active set changes; ``groups`` equal consecutive batches of rows stop each on
+    their own, so each gets exactly the numbers of a call of its own.
     """
     force = torch.as_tensor(force, device=distance.device).reshape(-1).to(torch.float64)
     target = force / (stiffness * pixel_area)  # [N] m: the summed penetration that carries the force
     d = distance.flatten(1)
+    if d.shape[0] % groups:
+        raise ValueError(f"groups={groups} does not divide the batch of {d.shape[0]} maps")
     delta = torch.full_like(target, max_approach)
     count = torch.full(target.shape, -1, dtype=torch.int64, device=target.device)
+    running = torch.ones(groups, dtype=torch.bool, device=target.device)  # per group: still stepping
     for _ in range(_MAX_NEWTON_STEPS):
         # (delta - d)^+ in the maps' dtype (inf = nothing gives 0); the sums in float64
         pen = (delta.to(d.dtype)[:, None] - d).clamp_(min=0.0)
@@ -94,9 +103,14 @@ def approach_from_force(
         # g(delta) <= target: the root lies at or beyond delta (only possible at the cap: clipped); m = 0: no contact
         right = (new_count > 0) & (pressed > target)
         step = torch.where(right, delta - (pressed - target) / new_count.clamp(min=1), delta)
-        done = torch.equal(new_count, count)
-        delta, count = step, new_count
-        if done:
+        done = (new_count == count).reshape(groups, -1).all(dim=1)
+        if groups == 1:
+            delta, count = step, new_count
+        else:  # a group that stopped keeps its numbers
+            rows = running.repeat_interleave(d.shape[0] // groups)
+            delta, count = torch.where(rows, step, delta), torch.where(rows, new_count, count)
+        running = running & ~done
+        if not running.any():
             break
     else:  # the active set shrinks every step, so this needs more steps than any map has distinct distances
         log.warning("approach_from_force: no exact root after %d Newton steps", _MAX_NEWTON_STEPS)
@@ -261,11 +275,14 @@ def render_rgb(
     cfg: TactileSensorConfig,
     generator: torch.Generator | None = None,
     bg: torch.Tensor | None = None,
+    noise_draws: int = 1,
 ) -> torch.Tensor:
     """DIGIT-like image ``[N, H, W, 3]`` uint8 of deformation maps ``[N, H, W]`` (m).
 
     background + gain * (shading of the pressed-in gel - shading of the flat gel) + N(0, noise_sigma) noise drawn
     from ``generator`` (on any device; the global RNG is never used). Without a generator no noise is added.
+    ``noise_draws``: the noise is drawn in that many equal consecutive parts of the batch, as that many calls on
+    the parts would draw it (the sensor renders all its pads in one call, each pad's sub-scenes being one part).
     """
     n, h, w = deformation.shape
     if (h, w) != (cfg.height, cfg.width):
@@ -290,11 +307,15 @@ def render_rgb(
         normals = normals_from_height(height, cfg.pixel_size)
         diff = shade(normals, cfg) - flat
         # flat gel adds exactly nothing (not a rounding residue), so the window size cannot change the image
-        diff = torch.where((normals[..., 2] == 1.0)[..., None], torch.zeros_like(diff), diff)
+        diff.masked_fill_((normals[..., 2] == 1.0)[..., None], 0.0)
         img[idx, r0:r1, c0:c1] += 255.0 * cfg.shading_gain * diff
     if generator is not None and cfg.noise_sigma > 0:
-        noise = torch.randn(img.shape, generator=generator, device=generator.device, dtype=dtype)
-        img += cfg.noise_sigma * noise.to(img.device)
+        if n % noise_draws:
+            raise ValueError(f"noise_draws={noise_draws} does not divide the batch of {n} maps")
+        part = n // noise_draws
+        for k in range(noise_draws):
+            noise = torch.randn((part, h, w, 3), generator=generator, device=generator.device, dtype=dtype)
+            img[k * part : (k + 1) * part] += cfg.noise_sigma * noise.to(img.device)
     return img.round_().clamp_(0, 255).to(torch.uint8)
 
 

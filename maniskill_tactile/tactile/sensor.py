@@ -12,8 +12,10 @@ Two interchangeable depth sources give the distance from each undeformed gel sur
   millimetres, far too coarse for 0.1 mm prints). Pixels of the robot's own links are dropped.
 - ``raycast`` (fast on a CPU): rays from the same pixel centres along the same normal are moved into each imaged
   actor's frame by its and the pad's poses and cast with embree at its mesh (the one ``set_object_meshes`` gave,
-  else the actor's collision shapes, built once), only where a vertex lies near the sensing slab and only as far as
-  the slab.
+  else the actor's collision shapes, built once). Only the rays whose pixel lies under a triangle reaching the
+  sensing slab are cast, and in ``capture`` only as far as anything can press the gel (``_pressing_limits``); a
+  ray's distance does not depend on which other rays are cast or how far beyond it they look, so the prints are
+  those of casting every ray through the whole slab.
 
 ``capture(forces, object_actor)`` renders with forces the caller measured; ``capture()`` reads each pad's normal
 force itself from PhysX's contacts against every non-robot actor (``pad_forces``) and images the actors in contact.
@@ -22,9 +24,11 @@ Nothing is rendered until ``capture`` is called, so sensing costs nothing during
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 import sapien
@@ -33,7 +37,7 @@ import trimesh
 from embreex import mesh_construction, rtcore_scene
 from mani_skill.render.shaders import PREBUILT_SHADER_CONFIGS, set_shader_pack
 from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
-from scipy import ndimage
+from mani_skill.utils.structs.pose import Pose
 from transforms3d.quaternions import mat2quat
 
 from maniskill_tactile import keys
@@ -50,6 +54,10 @@ _CAMERA_IN_GEL = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 # the gel frame (OpenCV, y down the rows) -> the model's image frame (x = columns, y = up the image, z = out)
 _GEL_TO_IMAGE = np.diag([1.0, -1.0, 1.0])
 _NEAR = 1e-5
+# m: slack of the ray culling (a ray's hit lies on its triangle up to float32 rounding, ~1e-9 m here)
+_PIXEL_TOL = 1e-6
+# m: what the ray caster looks beyond the depth that can press the gel (covers float32 rounding, ~1e-9 m there)
+_REACH_SLACK = 1e-7
 _ids = itertools.count()
 
 
@@ -79,6 +87,38 @@ def gel_pads_for(agent, cfg: TactileSensorConfig) -> tuple[GelPad, ...]:
         pads.append(GelPad(name, link, tuple(pose[:3]), tuple(float(v) for v in q), cfg.gel_width, cfg.gel_height,
                            cfg.gel_thickness))
     return tuple(pads)
+
+
+def _world_matrices(structs) -> list[np.ndarray]:
+    """``[B, 4, 4]`` float32 world poses of each struct (links, actors; its ``pose``), from one
+    ``to_transformation_matrix`` call over all of them (row by row the same numbers as one call each)."""
+    raws = [s.pose.raw_pose for s in structs]
+    mats = Pose.create(torch.cat(raws)).to_transformation_matrix().cpu().numpy()
+    return np.split(mats, np.cumsum([len(r) for r in raws])[:-1])
+
+
+class _RayMesh(NamedTuple):
+    """A mesh as the ray caster uses it: its embree scene, vertices ``[3, V]`` and faces ``[3, F]``, longest edge (m),
+    bounding-box corners, and the mesh itself (kept so that its id, the cache key, stays its own)."""
+
+    scene: rtcore_scene.EmbreeScene
+    vertices: np.ndarray
+    faces: np.ndarray
+    margin: float
+    corners: np.ndarray
+    mesh: trimesh.Trimesh
+
+
+class _View:
+    """A mesh as one pad sees it: ``p_image = rot @ p_mesh + trans``; ``verts`` ``[3, V]`` its vertices in the
+    image frame, computed on first use."""
+
+    def __init__(self, mesh: _RayMesh, rot: np.ndarray, trans: np.ndarray):
+        self.mesh, self.rot, self.trans = mesh, rot, trans
+
+    @functools.cached_property
+    def verts(self) -> np.ndarray:
+        return self.rot @ self.mesh.vertices + self.trans[:, None]
 
 
 class TactileSensor:
@@ -132,7 +172,7 @@ class TactileSensor:
             self._background = model.background(self.cfg, self.device)
         self._robot_ids = self._robot_segment_ids()
         self._meshes: list[trimesh.Trimesh] | None = None
-        self._ray_scenes: dict[int, tuple] = {}
+        self._ray_meshes: dict[int, _RayMesh] = {}
         self._target_meshes: dict[tuple[str, int], trimesh.Trimesh] = {}
         self._targets = None
         self._gpu_query = None
@@ -143,7 +183,8 @@ class TactileSensor:
         x, y = (t.numpy() for t in model.pixel_centers(self.cfg, dtype=torch.float64))
         self._grid_x, self._grid_y = x, y
         yy, xx = np.meshgrid(y, x, indexing="ij")
-        self._origins = np.stack((xx, yy, np.full_like(xx, -self.cfg.camera_offset)), axis=-1).astype(np.float32)
+        origins = np.stack((xx, yy, np.full_like(xx, -self.cfg.camera_offset)), axis=-1).astype(np.float32)
+        self._origins64 = origins.reshape(-1, 3).astype(np.float64)  # the float32 origins, as cast
         self._cameras = {}
         self._camera_group = {}
         if self.cfg.backend == "camera":
@@ -354,55 +395,96 @@ class TactileSensor:
             out[name] = torch.where(keep, distance, torch.full_like(distance, torch.inf))
         return out
 
-    def _raycast_distance(self, object_actor, max_distance: dict[str, float]) -> dict[str, torch.Tensor]:
-        """``object_actor``'s distance maps: its ``set_object_meshes`` meshes, else its collision shapes."""
-        if object_actor is None:
-            raise ValueError("the raycast backend needs object_actor in capture() (or capture() with no forces)")
-        if self._meshes is not None:
-            meshes = self._meshes
+    def _views(self, object_actor=None, touching=None) -> list[list[list[tuple]]]:
+        """``views[i][b]``: every actor pad ``i`` images in sub-scene ``b`` as a ``_View`` of its mesh:
+        ``object_actor`` (its ``set_object_meshes`` meshes, else its collision
+        shapes) when given, else the actors in ``touching[b][i]`` (``_read_contacts``)."""
+        n_env = self.scene.num_envs
+        views = [[[] for _ in range(n_env)] for _ in self.pads]
+        targets = self._scene_targets()
+        if object_actor is not None:
+            if self._meshes is not None:
+                meshes = self._meshes
+            else:
+                by_body = {id(t[3]): t for t in targets}
+                meshes = [self._target_mesh(by_body[id(body)]) for body in object_actor._bodies]
+            seen = [(i, b, object_actor, b, mesh) for i in range(len(self.pads)) for b, mesh in enumerate(meshes)]
         else:
-            targets = {id(t[3]): t for t in self._scene_targets()}
-            meshes = [self._target_mesh(targets[id(body)]) for body in object_actor._bodies]
-        obj_pose = object_actor.pose.to_transformation_matrix().cpu().numpy()
+            seen = [(i, targets[k][2], targets[k][0], targets[k][1], self._target_mesh(targets[k]))
+                    for row in touching for i, ks in enumerate(row) for k in ks]
+        if not seen:
+            return views
+        # every pose once, in one conversion; every object-in-pad pose in one solve
+        structs = list({id(s): s for _, _, s, _, _ in seen}.values())
+        mats = _world_matrices(self.links + structs)
+        pads, poses = mats[: len(self.links)], dict(zip(map(id, structs), mats[len(self.links):], strict=True))
+        rel = np.linalg.solve(np.stack([pads[i][env] for i, env, _, _, _ in seen]),
+                              np.stack([poses[id(s)][j] for _, _, s, j, _ in seen]))  # object -> link frames
+        for (i, env, _, _, mesh), r in zip(seen, rel, strict=True):
+            to_image = self._to_image[i]
+            views[i][env].append(_View(self._ray_mesh(mesh), to_image @ r[:3, :3],
+                                       to_image @ (r[:3, 3] - self._mount_p[i])))
+        return views
+
+    def _raycast_maps(self, views, limits) -> dict[str, torch.Tensor]:
+        """``{pad name: [B, H, W] float32}``: the nearest of each pad's ``views`` (``_views``) per pixel, ray-cast
+        as far as ``limits[i][b]`` (m)."""
+        cfg = self.cfg
         out = {}
-        for i, (pad, link) in enumerate(zip(self.pads, self.links, strict=True)):
-            pad_pose = link.pose.to_transformation_matrix().cpu().numpy()
-            maps = []
-            for b in range(len(meshes)):
-                rot, trans = self._object_to_image(i, pad_pose[b], obj_pose[b])
-                maps.append(self._raycast_one(meshes[b], rot, trans, max_distance[pad.name]))
-            out[pad.name] = torch.from_numpy(np.stack(maps)).to(self.device)
+        for i, pad in enumerate(self.pads):
+            maps = np.full((self.scene.num_envs, cfg.height, cfg.width), np.inf, dtype=np.float32)
+            for b, seen in enumerate(views[i]):
+                for view in seen:
+                    self._raycast_one(view, limits[i][b], maps[b])
+            out[pad.name] = torch.from_numpy(maps).to(self.device)
         return out
 
-    def _object_to_image(self, i: int, pad_pose: np.ndarray, obj_pose: np.ndarray):
-        """``(rot, trans)`` with ``p_image = rot @ p_object + trans`` for pad ``i`` (4 x 4 world poses)."""
-        rel = np.linalg.solve(pad_pose, obj_pose)  # object -> link frame
-        to_image = self._to_image[i]
-        return to_image @ rel[:3, :3], to_image @ (rel[:3, 3] - self._mount_p[i])
+    def _pressing_limits(self, views, approach: np.ndarray) -> list[list[float]]:
+        """``limits[i][b]`` (m): how far the ray caster must look for ``deformation_from_distance`` to give the
+        same print as from the whole slab, with ``approach[b, i]`` the gel model's largest approach
+        (``model.max_approach``).
 
-    def _touching_distance(self, touching, max_distance: dict[str, float]) -> dict[str, torch.Tensor]:
-        """Ray-cast distance maps of the actors in contact with each pad (``touching[b][i]``), nearest wins."""
-        cfg = self.cfg
-        targets = self._scene_targets()
-        n_env = self.scene.num_envs
-        out = {pad.name: np.full((n_env, cfg.height, cfg.width), np.inf, dtype=np.float32) for pad in self.pads}
-        needed = sorted({k for row in touching for ks in row for k in ks})
-        if needed:
-            pad_poses = [link.pose.to_transformation_matrix().cpu().numpy() for link in self.links]
-            poses = {}  # per struct: its bodies' world poses, read once
-            for k in needed:
-                struct = targets[k][0]
-                if id(struct) not in poses:
-                    poses[id(struct)] = struct.pose.to_transformation_matrix().cpu().numpy()
-            for row in touching:
-                for i, ks in enumerate(row):
-                    pad = self.pads[i]
-                    for k in ks:
-                        struct, j, env, _ = targets[k]
-                        rot, trans = self._object_to_image(i, pad_poses[i][env], poses[id(struct)][j])
-                        dist = self._raycast_one(self._target_mesh(targets[k]), rot, trans, max_distance[pad.name])
-                        np.minimum(out[pad.name][env], dist, out=out[pad.name][env])
-        return {name: torch.from_numpy(m).to(self.device) for name, m in out.items()}
+        The model re-zeroes a map at its nearest point ``n`` when ``n <= contact_gap`` and then presses the gel
+        with an approach of at most ``approach``, so only pixels nearer than ``approach + n`` (re-zeroed) or
+        ``approach`` (not) take part; everything farther adds exactly nothing, to the solve or the print. ``n`` is
+        at most the distance ``d0`` of any single ray, so a probe (``_probe_distance``) bounds it: with
+        ``d0 <= contact_gap`` the rays go to ``approach + max(d0, 0)`` (+ 0.1 um for float32 rounding), else as far
+        as ``approach + contact_gap``."""
+        gap = self.cfg.contact_gap
+        limits = []
+        for i, per_env in enumerate(views):
+            row = []
+            for b, seen in enumerate(per_env):
+                full = float(approach[b, i]) + gap
+                d0 = min((self._probe_distance(view, full) for view in seen), default=np.inf)
+                row.append(min(full, float(approach[b, i]) + max(d0, 0.0) + _REACH_SLACK) if d0 <= gap - _REACH_SLACK
+                           else full)
+            limits.append(row)
+        return limits
+
+    def _probe_distance(self, view: _View, max_distance: float) -> float:
+        """The distance (m, ``inf`` = none within ``max_distance``) of the nearest of two pixel rays aimed where the
+        mesh comes nearest the gel: under its nearest vertex over the image, and the image pixel nearest its nearest
+        vertex within one edge of the image (for a face larger than the image); vertices behind the rays' origins or
+        beyond ``max_distance`` plus an edge are not looked at (a triangle hit within it has none beyond)."""
+        cfg, rm = self.cfg, view.mesh
+        if not rm.faces.shape[1]:
+            return np.inf
+        x, y, z = view.verts
+        half_w, half_h = cfg.width * cfg.pixel_size / 2, cfg.height * cfg.pixel_size / 2
+        near = np.flatnonzero((z >= -cfg.camera_offset) & (z <= max_distance + rm.margin))
+        x, y, z = x[near], y[near], z[near]
+        pixels = []
+        for reach in (0.0, rm.margin):
+            over = (np.abs(x) <= half_w + reach) & (np.abs(y) <= half_h + reach)
+            if over.any():
+                k = np.flatnonzero(over)[np.argmin(z[over])]
+                col = int(np.clip(np.floor((x[k] - self._grid_x[0]) / cfg.pixel_size + 0.5), 0, cfg.width - 1))
+                row = int(np.clip(np.floor((self._grid_y[0] - y[k]) / cfg.pixel_size + 0.5), 0, cfg.height - 1))
+                pixels.append(row * cfg.width + col)
+        if not pixels:
+            return np.inf
+        return float(self._cast(view, np.array(pixels, dtype=np.int64), max_distance).min())
 
     def _target_mesh(self, target) -> trimesh.Trimesh:
         """The collision shapes of one body, in its frame (cached by struct name and body)."""
@@ -414,79 +496,87 @@ class TactileSensor:
             self._target_meshes[key] = mesh
         return mesh
 
-    def _ray_scene(self, mesh: trimesh.Trimesh):
-        """``(embree scene, longest edge, bounding-box corners)`` of a mesh, built on first use: the rays are moved
-        into the mesh's frame instead of the mesh into the pad's (building a scene per capture cost more than
-        casting); a triangle that reaches the sensing slab has every vertex within its longest edge of the slab."""
-        entry = self._ray_scenes.get(id(mesh))
+    def _ray_mesh(self, mesh: trimesh.Trimesh) -> _RayMesh:
+        """The embree scene and plain arrays of a mesh, built on first use: the rays are moved into the mesh's frame
+        instead of the mesh into the pad's (building a scene per capture cost more than casting)."""
+        entry = self._ray_meshes.get(id(mesh))
         if entry is None:
+            vertices = np.array(mesh.vertices, dtype=np.float64).reshape(-1, 3)
+            faces = np.array(mesh.faces, dtype=np.int64).reshape(-1, 3)
             scene = rtcore_scene.EmbreeScene()
-            mesh_construction.TriangleMesh(
-                scene, np.ascontiguousarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.int32)
-            )
-            margin = float(mesh.edges_unique_length.max()) if len(mesh.faces) else 0.0
-            corners = trimesh.bounds.corners(mesh.bounds if len(mesh.faces) else np.zeros((2, 3)))
-            entry = (scene, margin, corners, mesh)  # the mesh is kept so its id stays its own
-            self._ray_scenes[id(mesh)] = entry
+            if len(faces):
+                mesh_construction.TriangleMesh(scene, vertices.astype(np.float32), faces.astype(np.int32))
+            # stored [3, V] and [3, F]: the culling reads one coordinate / corner of every vertex / face at a time
+            vertices, faces = np.ascontiguousarray(vertices.T), np.ascontiguousarray(faces.T)
+            margin = float(mesh.edges_unique_length.max()) if faces.shape[1] else 0.0
+            corners = trimesh.bounds.corners(mesh.bounds if faces.shape[1] else np.zeros((2, 3)))
+            entry = _RayMesh(scene, vertices, faces, margin, corners, mesh)
+            self._ray_meshes[id(mesh)] = entry
         return entry
 
-    def _raycast_one(self, mesh: trimesh.Trimesh, rot: np.ndarray, trans: np.ndarray, max_distance: float) -> np.ndarray:
-        """Distance map ``[H, W]`` float32 of `mesh`, which ``p_image = rot @ p_mesh + trans`` puts into the image
-        frame (z = distance from the gel); ``inf`` beyond ``max_distance``."""
+    def _pixels_under(self, rm: _RayMesh, verts: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        """Flat indices of the pixels whose ray can meet a triangle of the mesh (vertices ``verts`` ``[3, V]`` in the
+        image frame) between image depths ``lo`` and ``hi``: those whose centre lies in the x-y bounding box
+        (+ 1 um) of a triangle that reaches that depth range. A hit lies on its triangle, so no other ray can hit
+        there."""
         cfg = self.cfg
-        out = np.full((cfg.height, cfg.width), np.inf, dtype=np.float32)
-        if not len(mesh.faces):
-            return out
-        scene, margin, corners, _ = self._ray_scene(mesh)
-        # the mesh's bounding box in the image frame: nothing to cast when it does not reach the sensing slab
-        box = corners @ rot.T + trans
-        if box[:, 2].max() < -cfg.camera_offset or box[:, 2].min() > max_distance:
-            return out
-        # cast only the rays within `margin` (the longest edge) of a vertex near the slab: a triangle hit in it has
-        # all its vertices within `margin` of the hit, so one of them is near the slab and inside the image +- margin
         half_w, half_h = cfg.width * cfg.pixel_size / 2, cfg.height * cfg.pixel_size / 2
-        verts = mesh.vertices @ rot.T + trans
-        near = (
-            (verts[:, 2] >= -cfg.camera_offset - margin) & (verts[:, 2] <= max_distance + margin)
-            & (np.abs(verts[:, 0]) <= half_w + margin) & (np.abs(verts[:, 1]) <= half_h + margin)
-        )
-        if not near.any():
-            return out
-        close = verts[near]
-        lo, hi = close.min(axis=0) - margin, close.max(axis=0) + margin
-        x, y = self._grid_x, self._grid_y  # x ascends, y descends
-        c0, c1 = np.searchsorted(x, lo[0]), np.searchsorted(x, hi[0], side="right")
-        r0, r1 = np.searchsorted(-y, -hi[1]), np.searchsorted(-y, -lo[1], side="right")
-        if c1 <= c0 or r1 <= r0:
-            return out
-        # ... and, inside that box, only the pixels within `margin` (per axis) of such a vertex: the others cannot
-        # hit (embree casts each ray alone, so the rays cast give the same distances whatever else is cast)
-        p = cfg.pixel_size
-        reach_px = int(np.ceil(margin / p + 0.5))
-        if 4 * reach_px + 2 > min(r1 - r0, c1 - c0):  # a coarse mesh: the squares would cover the box anyway
-            reach_px = 0
-        cols = np.clip(np.floor((close[:, 0] - x[0]) / p + 0.5).astype(np.int64), 0, cfg.width - 1)
-        rows = np.clip(np.floor((y[0] - close[:, 1]) / p + 0.5).astype(np.int64), 0, cfg.height - 1)
-        if reach_px:
-            mask = np.zeros((cfg.height, cfg.width), dtype=np.uint8)
-            mask[rows, cols] = 1
-            for axis in (0, 1):  # a square of 2 reach_px + 1 pixels around each (separable running maximum)
-                mask = ndimage.maximum_filter1d(mask, 2 * reach_px + 1, axis=axis, mode="constant")
-            sel = mask[r0:r1, c0:c1].reshape(-1).astype(bool)
-        else:
-            sel = np.ones((r1 - r0) * (c1 - c0), dtype=bool)
-        origins = self._origins[r0:r1, c0:c1].reshape(-1, 3)[sel].astype(np.float64)
+        margin = rm.margin
+        # a triangle in the range and over the image has every vertex within its longest edge of the range and image
+        x, y, z = verts
+        near = (z >= lo - margin) & (z <= hi + margin) & (np.abs(x) <= half_w + margin) & (np.abs(y) <= half_h + margin)
+        a, b, c = rm.faces[:, near[rm.faces[0]]]
+        za, zb, zc = z[a], z[b], z[c]
+        reach = (np.minimum(np.minimum(za, zb), zc) <= hi) & (np.maximum(np.maximum(za, zb), zc) >= lo)
+        a, b, c = a[reach], b[reach], c[reach]
+        if not len(a):
+            return np.zeros(0, dtype=np.int64)
+        (xa, ya), (xb, yb), (xc, yc) = (x[a], y[a]), (x[b], y[b]), (x[c], y[c])
+        x_lo, x_hi = np.minimum(np.minimum(xa, xb), xc), np.maximum(np.maximum(xa, xb), xc)
+        y_lo, y_hi = np.minimum(np.minimum(ya, yb), yc), np.maximum(np.maximum(ya, yb), yc)
+        p, tol = cfg.pixel_size, _PIXEL_TOL
+        x0, y0 = self._grid_x[0], self._grid_y[0]  # x ascends along the columns, y descends down the rows
+        c0 = np.clip(np.ceil((x_lo - tol - x0) / p), 0, cfg.width).astype(np.int64)
+        c1 = np.clip(np.floor((x_hi + tol - x0) / p) + 1, 0, cfg.width).astype(np.int64)
+        r0 = np.clip(np.ceil((y0 - y_hi - tol) / p), 0, cfg.height).astype(np.int64)
+        r1 = np.clip(np.floor((y0 - y_lo + tol) / p) + 1, 0, cfg.height).astype(np.int64)
+        ok = (c1 > c0) & (r1 > r0)
+        c0, c1, r0, r1 = c0[ok], c1[ok], r0[ok], r1[ok]
+        # the union of the boxes [r0, r1) x [c0, c1): +1 / -1 at their corners, summed along both axes
+        w1, size = cfg.width + 1, (cfg.height + 1) * (cfg.width + 1)
+        up = np.bincount(np.concatenate((r0 * w1 + c0, r1 * w1 + c1)), minlength=size)
+        down = np.bincount(np.concatenate((r0 * w1 + c1, r1 * w1 + c0)), minlength=size)
+        cover = (up - down).reshape(cfg.height + 1, w1).cumsum(axis=1).cumsum(axis=0)[: cfg.height, : cfg.width]
+        return np.flatnonzero(cover > 0)
+
+    def _cast(self, view: _View, pixels: np.ndarray, max_distance: float) -> np.ndarray:
+        """Distances (float64 m, ``inf`` beyond ``max_distance``) of the rays through flat pixel indices
+        ``pixels`` to the viewed mesh."""
+        cfg, rot, trans = self.cfg, view.rot, view.trans
         # image -> object frame: p_object = rot.T @ (p_image - trans); the rays' direction (image +z) likewise
-        o = np.ascontiguousarray((origins - trans) @ rot, dtype=np.float32)
+        o = np.ascontiguousarray((self._origins64[pixels] - trans) @ rot, dtype=np.float32)
         d = np.ascontiguousarray(np.broadcast_to(rot[2].astype(np.float32), o.shape))
         # rays end at the slab: embree skips what lies beyond (its tfar stays there where nothing nearer is hit)
         reach = np.full(len(o), cfg.camera_offset + max_distance + 1e-6, dtype=np.float32)
-        tfar = scene.run(o, d, dists=reach, query="DISTANCE")
+        tfar = view.mesh.scene.run(o, d, dists=reach, query="DISTANCE")
         dist = tfar.astype(np.float64) - cfg.camera_offset
-        window = np.full(sel.shape, np.inf, dtype=np.float32)
-        window[sel] = np.where(dist <= max_distance, dist, np.inf)
-        out[r0:r1, c0:c1] = window.reshape(r1 - r0, c1 - c0)
-        return out
+        return np.where(dist <= max_distance, dist, np.inf)
+
+    def _raycast_one(self, view: _View, max_distance: float, out: np.ndarray) -> None:
+        """Lower the distance map ``out`` ``[H, W]`` float32 (m from the gel, ``inf`` = nothing) to the viewed mesh's
+        distances up to ``max_distance``. Only the rays that can hit are cast (``_pixels_under``; embree casts each
+        ray alone, so the others give the same distances whatever else is cast)."""
+        cfg, rm = self.cfg, view.mesh
+        if not rm.faces.shape[1]:
+            return
+        # the mesh's bounding box in the image frame: nothing to cast when it does not reach the sensing slab
+        box = rm.corners @ view.rot.T + view.trans
+        if box[:, 2].max() < -cfg.camera_offset or box[:, 2].min() > max_distance:
+            return
+        pixels = self._pixels_under(rm, view.verts, -cfg.camera_offset - _PIXEL_TOL, max_distance + _PIXEL_TOL)
+        if len(pixels):
+            flat = out.reshape(-1)
+            flat[pixels] = np.minimum(flat[pixels], self._cast(view, pixels, max_distance))
 
     # ------------------------------------------------------------------------------------------- forces
     def imaged_forces(self, object_actor, inset: float = 0.0) -> torch.Tensor | None:
@@ -544,13 +634,12 @@ class TactileSensor:
         read now when not given); the camera sees everything but the robot, or only ``object_actor``.
         """
         if self.cfg.backend == "raycast":
-            limits = {name: self.cfg.depth_range for name in self.names}
-            limits.update(max_distance or {})
-            if object_actor is not None:
-                return self._raycast_distance(object_actor, limits)
-            if touching is None:
+            limit = {name: self.cfg.depth_range for name in self.names}
+            limit.update(max_distance or {})
+            if object_actor is None and touching is None:
                 touching = self._read_contacts()[1]
-            return self._touching_distance(touching, limits)
+            views = self._views(object_actor, touching)
+            return self._raycast_maps(views, [[limit[name]] * self.scene.num_envs for name in self.names])
         return self._camera_distance(object_actor)
 
     def capture(self, forces: torch.Tensor | None = None, object_actor=None,
@@ -589,29 +678,41 @@ class TactileSensor:
         else:
             tangential = None
         forces = torch.as_tensor(forces, dtype=torch.float32, device=self.device).reshape(-1, len(self.pads))
-        # nothing farther than the deepest approach the gel model can give the batch's forces can touch the gel
-        # (plus the contact gap a touching pad closes, see TactileSensorConfig.contact_gap)
-        reach = {
-            name: float(model.max_approach(forces[:, i], self.cfg).max()) + self.cfg.contact_gap if len(forces) else 0.0
-            for i, name in enumerate(self.names)
-        }
-        distances = self.distance_maps(object_actor, reach, touching)
+        if self.cfg.backend == "raycast":
+            if object_actor is None and touching is None:
+                touching = self._read_contacts()[1]
+            views = self._views(object_actor, touching)
+            # nothing beyond the deepest approach the gel model can give each pad's force presses the gel (plus the
+            # contact gap a touching pad closes, see TactileSensorConfig.contact_gap; _pressing_limits)
+            approach = torch.stack([model.max_approach(forces[:, i], self.cfg) for i in range(len(self.pads))], dim=1)
+            distances = self._raycast_maps(views, self._pressing_limits(views, approach.double().cpu().numpy()))
+        else:
+            distances = self._camera_distance(object_actor)
+        # all pads in one call of the model, each pad's sub-scenes solved and their noise drawn as one call per pad
+        n_pad, n = len(self.pads), forces.shape[0]
+        stacked = model.deformation_from_distance(torch.cat([distances[name].float() for name in self.names]),
+                                                  forces.T.reshape(-1), self.cfg, groups=n_pad)
+        deformations = [stacked[i * n : (i + 1) * n].clone() for i in range(n_pad)]
+        rgbs = self._render_rgb(stacked, n_pad)
         obs = {}
         for i, name in enumerate(self.names):
-            deformation = model.deformation_from_distance(distances[name].float(), forces[:, i], self.cfg)
-            obs[name] = {keys.RGB: self._render_rgb(deformation), keys.DEFORMATION: deformation}
+            obs[name] = {keys.RGB: rgbs[i], keys.DEFORMATION: deformations[i]}
             if tangential is not None:
-                obs[name][keys.SHEAR] = model.shear_field(deformation, tangential[:, i], self.cfg)
+                obs[name][keys.SHEAR] = model.shear_field(deformations[i], tangential[:, i], self.cfg)
         return obs
 
-    def _render_rgb(self, deformation: torch.Tensor) -> torch.Tensor:
+    def _render_rgb(self, deformation: torch.Tensor, n_pad: int) -> list[torch.Tensor]:
+        """Each pad's ``[B, H, W, 3]`` uint8 image of the pads' deformations ``[P * B, H, W]`` (pad after pad):
+        one ``model.render_rgb`` call for all (the noise drawn pad after pad, as one call per pad would)."""
+        n = deformation.shape[0] // n_pad
         if self._looks is None:
-            return model.render_rgb(deformation, self.cfg, self.generator, self._background)
+            rgb = model.render_rgb(deformation, self.cfg, self.generator, self._background, noise_draws=n_pad)
+            return [rgb[i * n : (i + 1) * n].clone() for i in range(n_pad)]
         # randomised looks: each sub-scene with its own lights, gain, noise, background and noise generator
-        return torch.cat([
-            model.render_rgb(deformation[b : b + 1], look.cfg, look.generator, look.background)
+        return [torch.cat([
+            model.render_rgb(deformation[i * n + b : i * n + b + 1], look.cfg, look.generator, look.background)
             for b, look in enumerate(self._looks)
-        ])
+        ]) for i in range(n_pad)]
 
     # ------------------------------------------------------------------------------------------- episodes
     def reset_episode(self, env_idx, seeds=None) -> None:
