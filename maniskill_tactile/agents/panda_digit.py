@@ -12,8 +12,7 @@ from mani_skill.agents.robots.panda.panda import Panda
 
 from maniskill_tactile.agents import digit_urdf
 from maniskill_tactile.agents.gel_gripper import GelPaddedGripper
-
-_PAD_MATERIAL = dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1)
+from maniskill_tactile.agents.pad_contact import GRIPPER_MATERIALS, PAD_MATERIAL  # the gel: docs/contact.md
 
 
 @register_agent()
@@ -22,12 +21,12 @@ class PandaDigit(GelPaddedGripper, Panda):
 
     uid = "panda_digit"
     urdf_config = dict(
-        _materials=dict(gripper=dict(static_friction=2.0, dynamic_friction=2.0, restitution=0.0)),
+        _materials=GRIPPER_MATERIALS,
         link=dict(
-            panda_leftfinger=dict(_PAD_MATERIAL),
-            panda_rightfinger=dict(_PAD_MATERIAL),
-            panda_leftfinger_pad=dict(_PAD_MATERIAL),
-            panda_rightfinger_pad=dict(_PAD_MATERIAL),
+            panda_leftfinger=dict(PAD_MATERIAL),
+            panda_rightfinger=dict(PAD_MATERIAL),
+            panda_leftfinger_pad=dict(PAD_MATERIAL),
+            panda_rightfinger_pad=dict(PAD_MATERIAL),
         ),
     )
     keyframes = Panda.keyframes
