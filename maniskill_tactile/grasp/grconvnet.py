@@ -23,7 +23,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from maniskill_tactile.grasp.ggcnn import crop_intrinsic, grasp_at_pixels, post_process
-from maniskill_tactile.grasp.planner import MIN_TCP_Z, Grasp, GraspPlanner, deproject
+from maniskill_tactile.grasp.planner import MIN_TCP_Z, AnalyticPlanner, Grasp, GraspPlanner, deproject
 
 log = logging.getLogger(__name__)
 
@@ -383,6 +383,11 @@ class GRConvNetPlanner(GraspPlanner):
         if min_distance < 0:
             raise ValueError(f"GRConvNetPlanner.top_k: min_distance must be >= 0 m, got {min_distance}")
         m = self.maps(depth, intrinsic, cam2world, rgb)
+        # the overhead footprint along its principal axis, for `GraspPerturbation(mode="along_axis")`
+        footprint = AnalyticPlanner(
+            max_opening=self.max_opening, table_z=self.table_z, min_height=self.min_height, grasp_depth=self.grasp_depth,
+            min_tcp_z=self.min_tcp_z, width_margin=self.width_margin,
+        ).plan(depth.to(self.device).float(), intrinsic.to(self.device).float(), cam2world.to(self.device).float()).footprint
         eligible = torch.where(m.mask.flatten(1).any(1)[:, None, None], m.mask, torch.ones_like(m.mask))
         xy, span = m.points[..., :2], None
         if self.recentre:
@@ -422,6 +427,7 @@ class GRConvNetPlanner(GraspPlanner):
             if level is not None:
                 z = torch.minimum(g.center[:, 2], level - self.grasp_depth)
                 g.center[:, 2] = z.clamp(min=self.table_z + self.min_tcp_z)
+            g.footprint = footprint
             out.append(g)
             near = (xy - xy[b, r, c][:, None, None]).norm(dim=-1) < min_distance
             if min_angle is not None:

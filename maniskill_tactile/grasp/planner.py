@@ -30,6 +30,66 @@ MIN_TCP_Z = 0.002 + PAD_HALF_HEIGHT
 lying flat touched only the gel's bottom 3 mm and mostly slipped under the pads)."""
 
 
+SPREAD_COMPONENTS = ("aim", "uniform", "end", "step")
+"""The along-axis mixture of `GraspPerturbation(mode="along_axis")`, in the order of its `shares`."""
+
+
+@dataclass
+class Footprint:
+    """The object's footprint in the overhead depth image, cut into slices along its principal axis: at each slice,
+    what a top-down grasp with its pads centred there would close on (batched over B, world frame, m).
+
+    Slice j is centred ``offsets[j]`` along `major` from `centroid`; pads centred on it cover the slices within
+    ``PAD_HALF_WIDTH`` (20 mm wide pads), and ``lo``/``hi`` are that window's envelope across (along `minor`, from
+    the centroid), ``top`` its highest point, ``step`` the mean distance by which the window's sides lie inside
+    the envelope (a change of cross-section under the pads: 0 on a box). ``opening``, ``tcp_z`` and ``height`` are
+    the grasp the planner's own rules give there, so a position drawn along the axis is a whole, valid grasp."""
+
+    centroid: torch.Tensor  # [B,2] world x, y of the object pixels' mean
+    major: torch.Tensor  # [B,2] unit: the long (principal) axis
+    minor: torch.Tensor  # [B,2] unit: the narrow axis, what the pads close along
+    offsets: torch.Tensor  # [S] slice centres along major, from the centroid
+    lo: torch.Tensor  # [B,S] envelope across under the pads (inf where the window is empty)
+    hi: torch.Tensor  # [B,S]
+    height: torch.Tensor  # [B,S] the highest object point under the pads, above the table (-inf where empty)
+    opening: torch.Tensor  # [B,S] the planner's opening there: envelope + its width margin, capped at its maximum
+    tcp_z: torch.Tensor  # [B,S] world z of the TCP there: grasp_depth below the lower of the level and that top
+    step: torch.Tensor  # [B,S] mean step of the sides under the pads, per side
+    occupied: torch.Tensor  # [B,S] bool: the slice itself holds object pixels
+    fits: torch.Tensor  # [B,S] bool: occupied, and the envelope plus the planner's margin fits its opening
+    extent: torch.Tensor  # [B,2] lowest, highest object pixel along major, from the centroid
+    level: torch.Tensor  # [B] world z of the planner's grasp level (a height quantile of the object pixels)
+    elongation: torch.Tensor  # [B] 1 - minor/major variance: 0 for a disc (no axis), -> 1 for a long bar
+    pixel: torch.Tensor  # [B] the depth image's pixel size on the object (its quantisation of the sides)
+
+
+def _slice_extents(mask, along, proj, bin_size: float):
+    """The footprint cut into ``bin_size`` slices along `along` (slice ``half`` centred on 0): (offsets [S], per-point
+    slice index [B,N] (S for unmasked points), lo [B,S], hi [B,S] of `proj` per slice (inf / -inf where empty))."""
+    b = mask.shape[0]
+    amax = float(torch.where(mask, along.abs(), torch.zeros_like(along)).amax()) if mask.any() else 0.0
+    half = int(math.ceil(amax / bin_size)) + 1
+    nb = 2 * half + 1
+    idx = (torch.round(along / bin_size).long() + half).clamp(0, nb - 1)
+    idx = torch.where(mask, idx, torch.full_like(idx, nb))  # unmasked points go to a dropped slice
+    inf = torch.full((b, nb + 1), float("inf"), dtype=proj.dtype, device=proj.device)
+    lo = inf.scatter_reduce(1, idx, proj, "amin")[:, :nb]
+    hi = (-inf).scatter_reduce(1, idx, proj, "amax")[:, :nb]
+    offsets = (torch.arange(nb, device=proj.device, dtype=proj.dtype) - half) * bin_size
+    return offsets, idx, lo, hi
+
+
+def _windows(lo, hi, k: int):
+    """Over the 2k+1 slices around each slice: (envelope lo [B,S], envelope hi [B,S], mean step per side [B,S])."""
+    occ = torch.isfinite(lo)
+    lo_w = torch.nn.functional.pad(lo, (k, k), value=float("inf")).unfold(1, 2 * k + 1, 1)  # [B,S,2k+1]
+    hi_w = torch.nn.functional.pad(hi, (k, k), value=-float("inf")).unfold(1, 2 * k + 1, 1)
+    occ_w = torch.nn.functional.pad(occ, (k, k), value=False).unfold(1, 2 * k + 1, 1)
+    env_lo, env_hi = lo_w.amin(-1), hi_w.amax(-1)
+    step = torch.where(occ_w, (env_hi[..., None] - hi_w) + (lo_w - env_lo[..., None]), torch.zeros_like(lo_w))
+    return env_lo, env_hi, step.sum(-1) / occ_w.sum(-1).clamp(min=1) / 2
+
+
 @dataclass
 class Grasp:
     """A batch of top-down grasps."""
@@ -42,6 +102,12 @@ class Grasp:
     object_xy: torch.Tensor | None = None
     """[B,2] world x, y of the object's visible centroid in the overhead depth image this grasp was planned on
     (`episode.plan_grasp` sets it; None where unknown). It is what a robot knows of the object's centre."""
+    footprint: Footprint | None = None
+    """The overhead footprint the grasp was planned on, sliced along its principal axis (`AnalyticPlanner` and
+    `GRConvNetPlanner` set it); what `GraspPerturbation(mode="along_axis")` draws positions from."""
+    spread: torch.Tensor | None = None
+    """[B] long: the `SPREAD_COMPONENTS` index each attempt's along-axis position came from (-1: not drawn along
+    the axis -- isotropic noise, none, or a footprint without a usable axis). None where no perturbation ran."""
 
     def as_array(self) -> torch.Tensor:
         """[B,6] x, y, z, yaw, width, quality (the dataset's `keys.GRASP` layout)."""
@@ -55,6 +121,21 @@ class Grasp:
             return None
         d = self.object_xy.to(self.center.dtype) - self.center[:, :2]
         return (d[:, 0] * torch.sin(self.yaw) - d[:, 1] * torch.cos(self.yaw)).abs()
+
+    def along_offset(self) -> torch.Tensor | None:
+        """[B] m, signed: where `center` lies along the footprint's principal (long) axis, from the visible centroid
+        (`object_xy`, else the footprint's own centroid). Unlike `lever` it ignores the yaw: it is where along the
+        object the hand went. None without a footprint."""
+        if self.footprint is None:
+            return None
+        f = self.footprint
+        ref = f.centroid if self.object_xy is None else self.object_xy.to(self.center.dtype)
+        return ((self.center[:, :2] - ref) * f.major.to(self.center.dtype)).sum(1)
+
+    def half_length(self) -> torch.Tensor | None:
+        """[B] m: half the footprint's extent along its principal axis (`along_offset` / it = the offset as a share
+        of the half-length). None without a footprint."""
+        return None if self.footprint is None else (self.footprint.extent[:, 1] - self.footprint.extent[:, 0]) / 2
 
 
 def wrap_yaw(yaw: torch.Tensor) -> torch.Tensor:
@@ -128,25 +209,10 @@ class AnalyticPlanner(GraspPlanner):
         grasp takes the slice minimising ``max(mean d - flat_tolerance - pixel, 0) + flat_shift_cost * |offset|``
         (``pixel`` [B]: the depth image's pixel size on the object, its quantisation of the sides): the centroid
         whenever the section there is flat (a box: unchanged), else the nearest flat section."""
-        b = mask.shape[0]
         k = max(1, int(round(self.flat_window / self.flat_bin)))
-        amax = float(torch.where(mask, along.abs(), torch.zeros_like(along)).amax()) if mask.any() else 0.0
-        half = int(math.ceil(amax / self.flat_bin)) + 1
-        nb = 2 * half + 1  # slice `half` is centred on the centroid
-        idx = (torch.round(along / self.flat_bin).long() + half).clamp(0, nb - 1)
-        idx = torch.where(mask, idx, torch.full_like(idx, nb))  # unmasked points go to a dropped slice
-        inf = torch.full((b, nb + 1), float("inf"), dtype=proj.dtype, device=proj.device)
-        lo = inf.scatter_reduce(1, idx, proj, "amin")[:, :nb]
-        hi = (-inf).scatter_reduce(1, idx, proj, "amax")[:, :nb]
+        offset, _, lo, hi = _slice_extents(mask, along, proj, self.flat_bin)
         occ = torch.isfinite(lo)
-        # windows of 2k+1 slices around each slice (padding: empty slices)
-        lo_w = torch.nn.functional.pad(lo, (k, k), value=float("inf")).unfold(1, 2 * k + 1, 1)  # [B,nb,2k+1]
-        hi_w = torch.nn.functional.pad(hi, (k, k), value=-float("inf")).unfold(1, 2 * k + 1, 1)
-        occ_w = torch.nn.functional.pad(occ, (k, k), value=False).unfold(1, 2 * k + 1, 1)
-        env_lo, env_hi = lo_w.amin(-1), hi_w.amax(-1)
-        step = torch.where(occ_w, (env_hi[..., None] - hi_w) + (lo_w - env_lo[..., None]), torch.zeros_like(lo_w))
-        mean_step = step.sum(-1) / occ_w.sum(-1).clamp(min=1) / 2  # per side
-        offset = (torch.arange(nb, device=proj.device, dtype=proj.dtype) - half) * self.flat_bin
+        env_lo, env_hi, mean_step = _windows(lo, hi, k)
         cost = (mean_step - self.flat_tolerance - pixel[:, None]).clamp(min=0.0) + self.flat_shift_cost * offset.abs()
         cost = torch.where(occ, cost, torch.full_like(cost, float("inf")))
         best = cost.argmin(1, keepdim=True)
@@ -155,6 +221,27 @@ class AnalyticPlanner(GraspPlanner):
         f_lo = torch.where(found, env_lo.gather(1, best)[:, 0], torch.zeros_like(s))
         f_hi = torch.where(found, env_hi.gather(1, best)[:, 0], torch.zeros_like(s))
         return s, f_lo, f_hi
+
+    def _footprint(self, mask, along, proj, z, mean, major, minor, evals, pixel, level) -> Footprint:
+        """The `Footprint` of the segmented points: ``flat_bin`` slices, windows of the pads' width."""
+        offsets, idx, lo, hi = _slice_extents(mask, along, proj, self.flat_bin)
+        k = max(1, int(round(PAD_HALF_WIDTH / self.flat_bin)))
+        env_lo, env_hi, step = _windows(lo, hi, k)
+        b, nb = lo.shape
+        top = torch.full((b, nb + 1), -float("inf"), dtype=z.dtype, device=z.device).scatter_reduce(1, idx, z, "amax")
+        top = torch.nn.functional.pad(top[:, :nb], (k, k), value=-float("inf")).unfold(1, 2 * k + 1, 1).amax(-1)
+        occ = torch.isfinite(lo)
+        fits = occ & (env_hi - env_lo + self.width_margin <= self.max_opening)
+        opening = (env_hi - env_lo + self.width_margin).clamp(min=0.0, max=self.max_opening).nan_to_num(0.0)
+        tcp_z = (torch.minimum(level[:, None], top) - self.grasp_depth).clamp(min=self.table_z + self.min_tcp_z)
+        ext_lo = torch.where(mask, along, torch.full_like(along, float("inf"))).amin(1)
+        ext_hi = torch.where(mask, along, torch.full_like(along, -float("inf"))).amax(1)
+        found = mask.any(1)
+        extent = torch.where(found[:, None], torch.stack([ext_lo, ext_hi], 1), torch.zeros(b, 2, dtype=z.dtype))
+        elongation = 1.0 - (evals[:, 0] / evals[:, 1].clamp(min=1e-12)).clamp(0.0, 1.0)
+        return Footprint(mean, major, minor, offsets, env_lo, env_hi, top - self.table_z, opening, tcp_z, step, occ,
+                         fits, extent, level,
+                         torch.where(found, elongation, torch.zeros_like(elongation)), pixel)
 
     def plan(self, depth, intrinsic, cam2world) -> Grasp:
         if self.stride > 1:
@@ -222,20 +309,51 @@ class AnalyticPlanner(GraspPlanner):
         quality = torch.where(found, fit * (0.5 + 0.5 * elongation), torch.zeros_like(fit))
         yaw = wrap_yaw(torch.atan2(minor[:, 1], minor[:, 0]))
         opening = (width + self.width_margin).clamp(max=self.max_opening)
+        footprint = self._footprint(mask, along, proj, z, mean, major, minor, evals, torch.nan_to_num(pixel, nan=0.0),
+                                    level)
         return Grasp(
             center=torch.cat([centre_xy, tcp_z[:, None]], dim=1),
             yaw=yaw,
             height=top - self.table_z,
             width=opening,
             quality=quality,
+            footprint=footprint,
         )
+
+
+PERTURBATION_MODES = ("isotropic", "along_axis")
+_SPREAD_STREAM = 32  # fourth seed word of the along_axis mode's draws (isotropic: [seed, attempt] or [.., redraw])
 
 
 @dataclass
 class GraspPerturbation:
-    """Seeded Gaussian noise on a planned grasp, so a dataset holds successes and failures.
+    """Seeded noise on a planned grasp, so a dataset holds successes and failures.
 
     The draw for an attempt depends only on (`seed`, the attempt's seed): re-running a seed re-runs the attempt.
+
+    ``mode="isotropic"`` (the default, every dataset before issue 32): Gaussian noise on x, y around the planned
+    grasp, ``position_std`` on each. Along a handle its offset's median is 6.7 mm and 0.3 % land beyond 30 mm, so
+    where a grasp lands barely varies.
+
+    ``mode="along_axis"``: the position along the overhead footprint's principal axis (`Grasp.footprint`) is drawn
+    from a mixture that models where real planners put grasps (docs/grasps.md), in the order of
+    `SPREAD_COMPONENTS`, with probabilities ``shares``:
+
+    - ``aim``: the planned position plus N(0, ``aim_std``) along the axis -- a planner aiming at the centroid of a
+      partial view, whose centroid is off by about a centimetre;
+    - ``uniform``: uniform over the positions where the pads fit -- a detector's other peaks (GR-ConvNet's top-K
+      spread over the whole object);
+    - ``end``: within ``end_band`` of either end of that range -- grasps at an object's ends;
+    - ``step``: a slice where the cross-section changes under the pads (`Footprint.step` above the planner's flat
+      tolerance plus a pixel; ``uniform`` where there is none) -- what the analytic planner's flat-section rule
+      moves away from.
+
+    The drawn position is snapped to the nearest slice where the pads fit (both pads on the object: the envelope
+    plus the margin fits the opening, the pads' centre at least ``end_inset`` inside the footprint's ends), and the
+    grasp is the one the planner's rules give there (`Footprint`: centred across that section, its opening, its
+    top, `MIN_TCP_Z`), plus N(0, ``across_std``) across the axis and the usual yaw and height noise. A footprint
+    without an axis (elongation below ``min_elongation``: a can, a ball) or without a slice that fits (a plate's
+    rim grasp) gets isotropic N(0, ``aim_std``) around the planned grasp.
     """
 
     position_std: float = 0.01  # m, on x and y
@@ -257,9 +375,32 @@ class GraspPerturbation:
     top edge with the pads' fingertip end (`no_tactile_signal`), or nothing (`missed`, `one_finger`). A robot checks
     its pre-grasp against the point cloud it planned from; so does the collection."""
 
+    mode: str = "isotropic"  # one of PERTURBATION_MODES (see the class)
+    shares: tuple[float, ...] = (0.4, 0.3, 0.2, 0.1)  # along_axis: probabilities of aim, uniform, end, step
+    aim_std: float = 0.01  # m, along_axis: the aim component's spread along the axis (a partial view's centroid error)
+    across_std: float = 0.003  # m, along_axis: noise across the axis (off-centre only makes one pad arrive first)
+    end_band: float = 0.015  # m, along_axis: the end component's band at each end of the range where the pads fit
+    end_inset: float = 0.005  # m: the pads' centre this far inside the footprint's ends (>= 3/4 of the pad on it)
+    min_elongation: float = 0.3  # along_axis: below it (aspect < 1.2) the footprint has no axis to spread along
+    step_tolerance: float = 0.001  # m, along_axis: a cross-section change is a step above this plus a pixel
+
+    def __post_init__(self):
+        if self.mode not in PERTURBATION_MODES:
+            raise ValueError(f"GraspPerturbation.mode must be one of {PERTURBATION_MODES}, got {self.mode!r}")
+        shares = tuple(float(x) for x in self.shares)
+        if len(shares) != len(SPREAD_COMPONENTS) or min(shares) < 0 or not sum(shares) > 0:
+            raise ValueError(f"GraspPerturbation.shares must be {len(SPREAD_COMPONENTS)} non-negative weights "
+                             f"({', '.join(SPREAD_COMPONENTS)}) with a positive sum, got {self.shares!r}")
+        self.shares = shares
+        for name in ("aim_std", "across_std", "end_band", "end_inset"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"GraspPerturbation.{name} must be >= 0 m, got {getattr(self, name)!r}")
+
     def apply(self, grasp: Grasp, attempt_seeds: list[int], draws: list[int] | None = None) -> Grasp:
         """The perturbed grasps; attempt i uses its `draws[i]`-th draw (default 0: the one a re-run repeats)."""
         draws = [0] * len(attempt_seeds) if draws is None else draws
+        if self.mode == "along_axis":
+            return self._apply_along_axis(grasp, attempt_seeds, draws)
         noise = np.stack(
             [
                 np.random.default_rng([self.seed, int(s)] + ([int(r)] if r else [])).standard_normal(4)
@@ -274,29 +415,92 @@ class GraspPerturbation:
         center[:, 2] = z.clamp(min=self.min_tcp_z)
         return Grasp(
             center, wrap_yaw(grasp.yaw + self.yaw_std * noise[:, 2]), grasp.height, grasp.width, grasp.quality,
-            grasp.object_xy,
+            grasp.object_xy, grasp.footprint, torch.full((len(attempt_seeds),), -1, dtype=torch.long),
+        )
+
+    def _draw_along_axis(self, attempt_seeds, draws) -> tuple[np.ndarray, np.ndarray]:
+        """([B,2] U(0,1): component, position; [B,4] N(0,1): aim, across, yaw, height) from the attempt's own
+        stream (`_SPREAD_STREAM`: not the isotropic mode's, so neither mode's draws shift the other's)."""
+        rngs = [np.random.default_rng([self.seed, int(s), int(r), _SPREAD_STREAM]) for s, r in zip(attempt_seeds, draws, strict=True)]
+        return np.stack([g.random(2) for g in rngs]), np.stack([g.standard_normal(4) for g in rngs])
+
+    def _apply_along_axis(self, grasp: Grasp, attempt_seeds, draws) -> Grasp:
+        f = grasp.footprint
+        if f is None:
+            raise ValueError("GraspPerturbation(mode='along_axis') needs the grasp's footprint (Grasp.footprint, set by "
+                             "AnalyticPlanner and GRConvNetPlanner); this grasp has none")
+        dev, dt = grasp.center.device, grasp.center.dtype
+        u, n = (torch.as_tensor(x, dtype=dt, device=dev) for x in self._draw_along_axis(attempt_seeds, draws))
+        b = len(attempt_seeds)
+        rows = torch.arange(b, device=dev)
+        off = f.offsets.to(dt)[None]  # [1,S]
+        reach = f.fits & (off >= f.extent[:, :1] + self.end_inset) & (off <= f.extent[:, 1:] - self.end_inset)
+        has_axis = reach.any(1) & (f.elongation >= self.min_elongation)
+        inf = torch.full_like(reach, float("inf"), dtype=dt)
+        r_lo = torch.where(reach, off, inf).amin(1)
+        r_hi = torch.where(reach, off, -inf).amax(1)
+        span = (r_hi - r_lo).nan_to_num(0.0).clamp(min=0.0)
+        s0 = ((grasp.center[:, :2] - f.centroid) * f.major).sum(1)  # the planned position along the axis
+        cum = torch.as_tensor(np.cumsum(self.shares) / sum(self.shares), dtype=dt, device=dev)
+        comp = torch.searchsorted(cum, u[:, :1].contiguous(), right=True)[:, 0].clamp(max=len(cum) - 1)
+        band = torch.clamp(span, max=self.end_band)
+        half = u[:, 1] < 0.5  # end: the lower end for the first half of the draw, the upper for the second
+        end = torch.where(half, r_lo + band * (2 * u[:, 1]), r_hi - band * (2 * u[:, 1] - 1))
+        stepped = reach & (f.step > self.step_tolerance + f.pixel[:, None])
+        count = stepped.sum(1)
+        pick = (u[:, 1] * count).long().clamp(max=(count - 1).clamp(min=0))  # the pick-th stepped slice
+        rank = stepped.long().cumsum(1) - 1
+        j_step = torch.where(stepped & (rank == pick[:, None]), 1, 0).argmax(1)
+        comp = torch.where((comp == 3) & (count == 0), torch.ones_like(comp), comp)  # no step: uniform
+        target = torch.stack([s0 + self.aim_std * n[:, 0], r_lo + span * u[:, 1], end, off[0, j_step]], 1)
+        target = target[rows, comp]
+        j = torch.where(reach, (off - target[:, None]).abs(), inf).argmin(1)
+        centre_axis = f.centroid + f.major * off[0, j, None] + f.minor * (
+            ((f.lo[rows, j] + f.hi[rows, j]) / 2) + self.across_std * n[:, 1])[:, None]
+        centre_iso = grasp.center[:, :2] + self.aim_std * (f.major * n[:, :1] + f.minor * n[:, 1:2])
+        xy = torch.where(has_axis[:, None], centre_axis, centre_iso)
+        z0 = torch.where(has_axis, f.tcp_z[rows, j], grasp.center[:, 2])
+        height = torch.where(has_axis, f.height[rows, j], grasp.height.to(dt))
+        width = torch.where(has_axis, f.opening[rows, j].to(grasp.width.dtype), grasp.width)
+        highest = height + PAD_HALF_HEIGHT - self.min_overlap
+        z = torch.minimum(z0 + self.height_std * n[:, 3], torch.maximum(highest, z0)).clamp(min=self.min_tcp_z)
+        axis_yaw = wrap_yaw(torch.atan2(f.minor[:, 1], f.minor[:, 0]))
+        yaw = wrap_yaw(torch.where(has_axis, axis_yaw, grasp.yaw) + self.yaw_std * n[:, 2])
+        return Grasp(
+            torch.cat([xy, z[:, None]], 1), yaw, height, width, grasp.quality, grasp.object_xy, f,
+            torch.where(has_axis, comp, torch.full_like(comp, -1)).cpu(),
         )
 
     def apply_clear(
-        self, grasp: Grasp, attempt_seeds: list[int], points: torch.Tensor, open_width: torch.Tensor
+        self, grasp: Grasp, attempt_seeds: list[int], points: torch.Tensor, open_width
     ) -> tuple[Grasp, torch.Tensor]:
         """`apply`, with each attempt whose open pads land on the object (`open_pads_clear` on `points` [B,N,3], the
         world points of the depth image the grasp was planned from, NaN = nothing seen) drawn again, up to
         `redraws` times. An attempt whose pads are clear at draw 0 keeps it (the same grasp as `apply`); one never
-        clear keeps draw 0. Returns (grasps, [B] long: the draw each attempt uses)."""
+        clear keeps draw 0. Returns (grasps, [B] long: the draw each attempt uses).
+
+        `open_width`: [B] m, the hand's opening for the planned grasp, or a function of a grasp giving it. In
+        ``along_axis`` mode each draw has its own width: a tensor is then shifted by the draw's width change."""
         b = len(attempt_seeds)
+
+        def opening(g: Grasp) -> torch.Tensor:
+            if callable(open_width):
+                return open_width(g)
+            return open_width if self.mode == "isotropic" else open_width + (g.width - grasp.width).to(open_width.dtype)
+
         out = self.apply(grasp, attempt_seeds)
-        clear = open_pads_clear(out, points, open_width).cpu()
+        clear = open_pads_clear(out, points, opening(out)).cpu()
         used = torch.zeros(b, dtype=torch.long)
         for r in range(1, self.redraws + 1):
             if clear.all():
                 break
             trial = self.apply(grasp, attempt_seeds, [r] * b)
-            ok = ~clear & open_pads_clear(trial, points, open_width).cpu()  # only landings take their r-th draw
+            ok = ~clear & open_pads_clear(trial, points, opening(trial)).cpu()  # only landings take their r-th draw
             take = ok.to(out.center.device)
             out = Grasp(
                 torch.where(take[:, None], trial.center, out.center), torch.where(take, trial.yaw, out.yaw),
-                out.height, out.width, out.quality, out.object_xy,
+                torch.where(take, trial.height, out.height), torch.where(take, trial.width, out.width), out.quality,
+                out.object_xy, out.footprint, torch.where(ok, trial.spread, out.spread),
             )
             used[ok] = r
             clear |= ok
