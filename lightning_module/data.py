@@ -20,7 +20,7 @@ from pytorch_lightning.overrides.distributed import UnrepeatedDistributedSampler
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from maniskill_tactile import keys
-from maniskill_tactile.dataset.index import read_index
+from maniskill_tactile.dataset.index import read_index, with_label
 from maniskill_tactile.dataset.layout import index_path
 from maniskill_tactile.dataset.shards import ShardReader
 
@@ -157,13 +157,20 @@ class GraspDataModule(pl.LightningDataModule):
             A batch_size not divisible by W is an error.
         num_workers: DataLoader processes, capped at the cores this process may use (`usable_cores`).
         norm_samples: training samples used to estimate per-modality, per-channel mean/std.
+        label: what the run trains and is scored on: ``lift`` (keys.LABEL, the paper's: the object rose with the
+            hand) or ``stable`` (keys.LABEL_STABLE: lifted, and it neither turned nor slid in the hand beyond the
+            collection's thresholds during the hold at the top); budget and folds are stratified by it.
     """
 
     def __init__(self, root: str, modalities, touch_source: str = "rgb", n_samples: int | None = None,
                  fold: int = 0, n_folds: int = 3, test_fraction: float = 0.2, split_seed: int = 0,
                  batch_size: int = 32, num_workers: int = 0, norm_samples: int = 256, pin_memory: bool = False,
-                 group_batches: bool = False, val_fraction: float = 0.0):
+                 group_batches: bool = False, val_fraction: float = 0.0, label: str = "lift"):
         super().__init__()
+        if label not in keys.LABELS:
+            raise ValueError(f"data.label={label!r} is invalid; expected one of {list(keys.LABELS)} (lift: the "
+                             "paper's label; stable: the pose-stable label)")
+        self.label = label
         self.root = Path(root)
         self.modalities = check_modalities(modalities)
         self.keys = dataset_keys(self.modalities, touch_source)
@@ -204,6 +211,7 @@ class GraspDataModule(pl.LightningDataModule):
             return  # idempotent: train() calls it before the Trainer does
         # the whole dataset, every shard (labels, rows, duplicates, keys and shapes), before a batch is drawn
         index = read_index(self.root, required=list(self.keys.values()))
+        index = with_label(self.root, index, self.label)
         known = index[index["split"] == "known"].reset_index(drop=True)
         unknown = index[index["split"] == "unknown"].reset_index(drop=True)
         if known.empty:

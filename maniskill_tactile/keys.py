@@ -39,12 +39,26 @@ GRASP = "grasp"  # [N,6] float32: x, y, z (m, world), yaw (rad), width (m), qual
 # grasp was planned on to the grasp's closing axis (`Grasp.lever`); NaN where the planner's image was not kept.
 # Known before the close, no simulator pose; shards written before it existed lack it
 GRASP_LEVER = "grasp_lever"
+# where along the object the grasp went (grasp/planner.py, docs/grasps.md); shards written before them lack all three:
+GRASP_ALONG = "grasp_along"  # [N] float32 m, signed: `Grasp.along_offset` (NaN: no footprint)
+GRASP_HALF_LENGTH = "grasp_half_length"  # [N] float32 m: `Grasp.half_length`, half the footprint's long extent
+GRASP_SPREAD = "grasp_spread"  # [N] int8: index into planner.SPREAD_COMPONENTS the position came from (-1: none)
 OBJECT_POSE = "object_pose"  # [N,7] float32: xyz + quaternion wxyz (world), at capture
 OBJECT_ID = "object_id"  # [N] utf-8 string, catalog id ("005_tomato_soup_can")
 MESH_SOURCE = "mesh_source"  # [N] utf-8 string: "maniskill" | "ycb_folder" | "proxy"
 SCALE = "scale"  # [N] float32
 SEED = "seed"  # [N] int64, the attempt's seed (reproduces it)
 LABEL = "label"  # [N] uint8, 1 = object rose >= 80 % of the lift
+# the pose-stable label (EpisodeConfig.stable_*): the object's motion RELATIVE TO THE HAND (TCP frame) from the
+# capture to the end of the hold at the top of the lift. Shards written before they existed lack all three
+HOLD_ROTATION_DEG = "hold_rotation_deg"  # [N] float32 degrees: the angle of the object's rotation in the hand
+HOLD_SLIP_MM = "hold_slip_mm"  # [N] float32 millimetres: how far its centre of mass moved in the hand
+LABEL_STABLE = "label_stable"  # [N] uint8, 1 = LABEL and rotation < stable_max_rotation and slip < stable_max_slip
+# [N] float32 newtons: what a centred two-pad friction grasp needs on each pad, m g / (2 mu) (mu: the pad-object
+# static friction PhysX combines, `episode.need_force`); shards written before it existed lack it
+NEED_FORCE = "need_force"
+LABELS = ("lift", "stable")  # what a training run may take as its label: LABEL or LABEL_STABLE
+LABEL_KEYS = {"lift": LABEL, "stable": LABEL_STABLE}
 IMAGE_KEYS = (
     SIDE_RGB,
     SIDE_DEPTH,

@@ -372,8 +372,8 @@ def test_the_collection_config_travels_with_the_dataset(tiny_dataset, tmp_path):
     config = collection_config(tiny_dataset)
     assert config["attempt"]["backend"] == "fake" and config["out"] == str(tiny_dataset)
     # grasp selection grips like the dataset's attempts: the default collection draws a hold force per attempt
-    assert dataset_episode(tiny_dataset) == {"hold_force_dist": {"kind": "log_uniform", "low": 0.15, "high": 4.0,
-                                                                      "per_weight": True, "cover": None}}
+    assert dataset_episode(tiny_dataset) == {"hold_force_dist": {"kind": "log_uniform", "low": 1.0, "high": 4.0,
+                                                                      "per_need": True, "cover": None}}
     assert collection_config(tmp_path) is None and dataset_episode(tmp_path) == {}
 
 
@@ -417,3 +417,45 @@ def test_help_lists_the_collections_groups_only(tmp_path):
     listed = done.stdout.split("== Configuration groups ==")[1].split("== Config ==")[0]
     assert [line.split(":")[0] for line in listed.splitlines() if ": " in line] == ["objects", "planner", "tactile_randomization"]
     assert "planner: analytic, ggcnn, grconvnet" in listed  # the options as Hydra lists them
+
+
+# --- the dataset and the trainer's label choice ---------------------------------------------------------------------
+def test_label_stable_reads_the_shards_column_and_old_datasets_fail_clearly(tiny_dataset, tmp_path):
+    import shutil
+
+    import h5py
+
+    from lightning_module.data import GraspDataModule
+    from maniskill_tactile.dataset.index import read_index, with_label
+
+    index = read_index(tiny_dataset)
+    assert with_label(tiny_dataset, index, "lift") is index
+    stable = with_label(tiny_dataset, index, "stable")
+    first = stable.iloc[0]
+    with h5py.File(tiny_dataset / first["shard"], "r") as f:
+        assert stable["label"].iloc[0] == f[keys.LABEL_STABLE][int(first["row"])]
+    assert (stable["label"] <= stable["label_lift"]).all()  # stable implies lifted
+    assert (stable["label_lift"] == index["label"]).all()
+    with pytest.raises(ValueError, match="label must be one of"):
+        with_label(tiny_dataset, index, "pose")
+    with pytest.raises(ValueError, match="data.label"):
+        GraspDataModule(str(tiny_dataset), ["force"], label="pose")
+    old = tmp_path / "old"
+    shutil.copytree(tiny_dataset, old)
+    for shard in index["shard"].unique()[:1]:
+        with h5py.File(old / shard, "a") as f:
+            del f[keys.LABEL_STABLE]
+    assert len(read_index(old)) == len(index)  # an old dataset still reads (the column is optional) ...
+    with pytest.raises(ValueError, match="label=lift"):  # ... only the stable label is refused
+        with_label(old, read_index(old), "stable")
+    dm = GraspDataModule(str(old), ["force"], label="stable")
+    with pytest.raises(ValueError, match="lack it"):
+        dm.setup()
+    GraspDataModule(str(old), ["force"], label="lift").setup()
+    # a dataset with the column trains on it: every item's label is its row's label_stable
+    dm = GraspDataModule(str(tiny_dataset), ["force"], label="stable")
+    dm.setup()
+    rows = dm.train_set.index
+    for i in range(min(len(rows), 5)):
+        with h5py.File(tiny_dataset / rows["shard"].iloc[i], "r") as f:
+            assert dm.train_set[i]["label"] == float(f[keys.LABEL_STABLE][int(rows["row"].iloc[i])])

@@ -44,7 +44,7 @@ def test_centred_grasp_on_a_light_box_succeeds(light):
     # the fingers stopped on the box's 30 mm faces
     assert float(s[keys.GRIPPER_WIDTH][0]) == pytest.approx(0.030, abs=0.003)
     assert s[keys.LABEL].tolist() == [1] and s[keys.OBJECT_ID].tolist() == [LIGHT_BOX]
-    assert set(r.timings) == {"reset", "plan", "approach", "close", "sense", "lift"}
+    assert set(r.timings) == {"reset", "plan", "approach", "close", "sense", "lift", "hold"}
     info = light.unwrapped.evaluate()
     assert float(info["grip_rise"][0]) > 0.15
     assert float(info["obj_rise"][0]) >= 0.8 * float(info["grip_rise"][0])
@@ -70,6 +70,13 @@ def test_sample_has_every_dataset_key(light):
         keys.SCALE,
         keys.SEED,
         keys.LABEL,
+        keys.NEED_FORCE,
+        keys.GRASP_ALONG,
+        keys.GRASP_HALF_LENGTH,
+        keys.GRASP_SPREAD,
+        keys.HOLD_ROTATION_DEG,
+        keys.HOLD_SLIP_MM,
+        keys.LABEL_STABLE,
     }
     assert set(r.sample) == wanted
     assert r.sample[keys.HOLD_FORCE].tolist() == [EpisodeConfig().hold_force]  # no distribution: the fixed 2.5 N

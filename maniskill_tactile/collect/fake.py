@@ -80,6 +80,11 @@ def fake_episode(env: FakeEnv, seeds: list[int], planner=None, perturbation=None
                 keys.SCALE: np.float32(env.scale),
                 keys.SEED: np.int64(seed),
                 keys.LABEL: np.uint8(label),
+                # drawn last, so every value above is what it was before these columns existed
+                keys.HOLD_ROTATION_DEG: np.float32(rot := rng.exponential(4.0)),
+                keys.HOLD_SLIP_MM: np.float32(slip := rng.exponential(4.0)),
+                keys.LABEL_STABLE: np.uint8(label and rot < 10 and slip < 10),
+                keys.NEED_FORCE: np.float32(1.0),
             }
         )
         labels.append(label)

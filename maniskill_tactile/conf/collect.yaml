@@ -55,25 +55,38 @@ attempt:
     side_camera_size: 224
     tactile:
       backend: raycast  # on a CPU; "camera" renders 4 extra pictures per capture (the batched path for a GPU)
+  # chunk: a freshly built env per chunk of attempts; attempt: one per batch of num_envs attempts, so every label is
+  # what the same grasp gives in a fresh env (a reused env carries PhysX state a seeded reset does not restore: the
+  # same 100 attempts in two orders agreed on 99 pose-stable labels, scripts/probe_replay.py --replay reversed;
+  # docs/task.md), at ~0.45 s more per attempt (env build)
+  fresh_env: chunk
   torch_threads: 1      # per worker process: N workers on N cores must not oversubscribe them (null = torch default)
   planner: ${planner}   # the first choice of every attempt (the planner group above)
   perturbation:         # seeded grasp noise, so objects give failures as well as successes (null = none)
     _target_: maniskill_tactile.grasp.planner.GraspPerturbation
+    # along_axis: spread along the footprint's principal axis as a real planner's grasps are (a centroid error, a
+    # detector's other peaks, the ends, changes of cross-section; docs/grasps.md); isotropic: the 10 mm noise of
+    # every dataset before it
+    mode: along_axis
   episode_fn: maniskill_tactile.grasp.episode:run_grasp_episode
   # the grasp decides the outcome: close until >= 2 N on both pads (the paper), then hold a force drawn per attempt
-  # in units of the object's weight m*g, log-uniform 0.15-4 x (per_weight). Why: the lift holds when the weaker
-  # pad's force passes ~0.67 m*g (the Coulomb fit of docs/results/grip-study/newtons/causes.md, mu_eff ~0.74 on two pads),
-  # so a range around that ratio gives every object both outcomes whatever its mass (16 -> 1435 g), while one range
-  # in newtons cannot: at log-uniform 0.4-12 N the 30 g spoon held 92 % and the 1.1 kg bleach bottle 14 %.
-  # Measured on 7 stand-ins spanning the masses (16 attempts each, maniskill_tactile.check): kept attempts lifted
-  # 37 of 72 (spoon 1/9, marker 8/16, soccer ball 7/12, chef can 11/14, wood block 3/7, bleach 5/12). The commanded force
-  # (newtons) and the measured pad forces are recorded per sample. {kind: log_uniform, low: 0.4, high: 12.0}: the
-  # newton range of the first grip study; null = the fixed 2.5 N hold of the first datasets.
+  # around what a CENTRED grasp of the object needs, log-uniform 1-4 x need_force = m g / (2 mu) (per_need; mu the
+  # pad-object static friction PhysX applies: the mean of the pad's 2.0 and the object's catalog friction, PhysX's
+  # default average combine, as SAPIEN sets no other; docs/task.md). Why: with 0.15-4 x the weight the force alone
+  # decided the outcome inside every object (within-object AUROC 0.97, issue 32); around the centred grasp's need,
+  # a grasp with a lever arm of the weight (needing more) fails where a centred one holds, so within an
+  # (object, force) bin the grasp's geometry decides. The Coulomb fit of the first grip study (weaker pad ~0.67 m g,
+  # i.e. ~1.7 x need_force at mu 1.25) sits in the lower half of 1-4 x. The commanded force (newtons), the measured
+  # pad forces and need_force are recorded per sample. Alternatives:
+  #   {kind: log_uniform, low: 0.15, high: 4.0, per_weight: true}: x the weight, the grip study's datasets
+  #   {kind: log_uniform, low: 0.4, high: 12.0}: the newton range of the first grip study; null = the fixed 2.5 N hold
+  # Every attempt also holds still at the top for episode_config.stable_hold_time (0.5 s) for the pose-stable label
+  # (keys.LABEL_STABLE: lifted, turned < stable_max_rotation deg and slid < stable_max_slip m in the hand).
   episode_config:
     _target_: maniskill_tactile.grasp.episode.EpisodeConfig
-    # cover: [lo, hi] newtons every object's range also includes (min(low x weight, lo) .. max(high x weight, hi)), for a
+    # cover: [lo, hi] newtons every object's range also includes (min(low x unit, lo) .. max(high x unit, hi)), for a
     # predictor that grasp selection asks about fixed force levels (hold_forces=[1,2,4,8] -> cover: [1, 8])
-    hold_force_dist: {kind: log_uniform, low: 0.15, high: 4.0, per_weight: true, cover: null}
+    hold_force_dist: {kind: log_uniform, low: 1.0, high: 4.0, per_need: true, cover: null}
   fake:                 # FakeEnv fields for backend=fake
     image_size: 16
     tactile_size: [12, 10]

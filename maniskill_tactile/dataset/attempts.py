@@ -11,7 +11,10 @@ from maniskill_tactile import keys
 ATTEMPT_COLUMNS = (
     "object_id", "scale", "attempt", "seed", "reason", "label", "pad_force_left", "pad_force_right", "hold_force",
     "grasp_x", "grasp_y", "grasp_z", "grasp_yaw", "grasp_width", "grasp_quality", "gripper_width",
+    "hold_rotation_deg", "hold_slip_mm", "label_stable", "need_force",
 )  # fmt: skip
+# the pose-stable columns and the needed force, copied from the sample where it has them ("" where not)
+_SCALAR_COLUMNS = (keys.HOLD_ROTATION_DEG, keys.HOLD_SLIP_MM, keys.LABEL_STABLE, keys.NEED_FORCE)
 
 
 def attempt_rows(
@@ -44,5 +47,9 @@ def attempt_rows(
                 r[f"grasp_{name}"] = f"{float(v):.6g}"
         if width is not None:
             r["gripper_width"] = f"{float(width[i]):.6g}"
+        for name in _SCALAR_COLUMNS:
+            if s.get(name) is not None:
+                v = s[name][i]
+                r[name] = int(v) if name == keys.LABEL_STABLE else f"{float(v):.5g}"
         rows.append(r)
     return rows

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+import h5py
+import numpy as np
 import pandas as pd
 
 from maniskill_tactile import keys
@@ -35,6 +37,34 @@ def write_index(root: str | Path, rows: Iterable[dict], columns: Sequence[str] =
     path = index_path(root)
     write_csv(path, rows, columns)
     return path
+
+
+def with_label(root: str | Path, index: pd.DataFrame, label: str = "lift") -> pd.DataFrame:
+    """``index`` (from `read_index`) with its ``label`` column the one a run trains on: ``"lift"`` keeps index.csv's
+    (keys.LABEL, the paper's); ``"stable"`` puts in each row's pose-stable label, keys.LABEL_STABLE of its shard
+    (the index's ``label_lift`` column keeps the lift label). A shard without it (collected before the pose-stable
+    label existed) is a ValueError naming the shards."""
+    if label not in keys.LABELS:
+        raise ValueError(f"label must be one of {keys.LABELS}, got {label!r}")
+    if label == "lift":
+        return index
+    root, name = Path(root), keys.LABEL_KEYS[label]
+    out = index.copy()
+    values = np.zeros(len(out), dtype=np.int64)
+    lacking = []
+    for shard, rows in out.groupby(out["shard"].astype(str)).indices.items():
+        with h5py.File(root / shard, "r") as f:
+            if name not in f:
+                lacking.append(shard)
+                continue
+            values[rows] = f[name][:][out["row"].iloc[rows].astype(int).to_numpy()]
+    if lacking:
+        raise ValueError(f"label={label!r} reads dataset {name!r} of every shard, but {len(lacking)} of "
+                         f"{out['shard'].nunique()} shards of {root} lack it (collected before the pose-stable label "
+                         f"existed), e.g. {lacking[:3]}: use label=lift, or collect the dataset again")
+    out["label_lift"] = out["label"]
+    out["label"] = values
+    return out
 
 
 def objects_by_split(index: pd.DataFrame) -> tuple[dict[str, list[str]], dict[str, float]]:

@@ -39,7 +39,9 @@ from .layout import ATTEMPT, FORMAT_VERSION, index_path, object_selection_dir
 log = logging.getLogger(__name__)
 
 # shards written before these existed lack them (docs/dataset_format.md)
-OPTIONAL_KEYS = frozenset({keys.HOLD_FORCE, keys.GRASP_LEVER})
+OPTIONAL_KEYS = frozenset({keys.HOLD_FORCE, keys.GRASP_LEVER, keys.HOLD_ROTATION_DEG, keys.HOLD_SLIP_MM,
+                           keys.LABEL_STABLE, keys.NEED_FORCE, keys.GRASP_ALONG, keys.GRASP_HALF_LENGTH,
+                           keys.GRASP_SPREAD})
 MAX_LISTED = 20  # problems spelled out in the error message; the count covers all
 
 

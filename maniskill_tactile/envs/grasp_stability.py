@@ -225,6 +225,8 @@ class TactileGraspStabilityEnv(BaseEnv):
         self.sub_mesh_sources = built.mesh_sources
         self.object_rest_z = torch.tensor(built.rest_heights, dtype=torch.float32, device=self.device)
         self.object_masses = torch.tensor(built.masses, dtype=torch.float32, device=self.device)
+        self.grip_friction = torch.tensor(scene_parts.grip_friction(self.agent, self.obj), dtype=torch.float32,
+                                          device=self.device)
         self._object_meshes = built.meshes
         # planning depth: ray cast where rendering runs on a CPU (lavapipe renders the whole scene, ~10x slower)
         self.overhead_depth_source = self._overhead_source_arg or (
@@ -371,6 +373,11 @@ class TactileGraspStabilityEnv(BaseEnv):
         if not self.gpu_sim_enabled:
             robot.set_joint_drive_targets(q, joints=robot.get_active_joints())
         self.agent.controller.reset()
+
+    @property
+    def object_com_local(self) -> torch.Tensor:
+        """[B,3] the object's centre of mass in its actor frame, per sub-scene."""
+        return self._obj_com_local
 
     def pad_forces(self) -> torch.Tensor:
         """[B,2] newtons, normal force from the object on the (left, right) pad."""

@@ -60,6 +60,22 @@ def _primitive_mesh(kind: str, dims: list[float], scale: float) -> trimesh.Trime
 PRIMITIVE_FRICTION = 0.6  # the catalog's default surface friction
 
 
+def grip_friction(agent, obj: Actor) -> list[float]:
+    """Per sub-scene: the static friction coefficient PhysX applies between the gel pads and the object.
+
+    Read from the shapes themselves (the pads' material is the agent's, the object's the catalog's or the env's
+    ``object_friction``), combined as PhysX does for this pair: SAPIEN's ``PhysxMaterial`` never sets a combine mode
+    (sapien src/physx/material.cpp only sets eIMPROVED_PATCH_FRICTION), so PhysX's default ``eAVERAGE`` applies,
+    mu = (mu_pad + mu_object) / 2 (2.0 and 0.5 give 1.25). Over several shapes (two per pad, a scan's convex
+    parts) the mean of each side. An agent without ``pad_links`` (ManiSkill's Panda) counts its finger links."""
+    links = getattr(agent, "pad_links", None) or [agent.finger1_link, agent.finger2_link]
+    pad = [sh.physical_material.static_friction for link in links for body in link._bodies
+           for sh in body.get_collision_shapes()]
+    mu_pad = float(np.mean(pad))
+    return [(mu_pad + float(np.mean([sh.physical_material.static_friction for sh in body.get_collision_shapes()])))
+            / 2 for body in obj._bodies]
+
+
 def _material(friction: float) -> physx.PhysxMaterial:
     return physx.PhysxMaterial(static_friction=friction, dynamic_friction=friction, restitution=0.0)
 

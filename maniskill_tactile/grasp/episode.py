@@ -4,7 +4,8 @@ plan from overhead depth -> put the open hand above the grasp -> descend -> clos
 feels >= `force_threshold` N from the object (or the gripper is shut, or a timeout) -> hold the grip (a fixed
 `hold_force` on the weaker pad, or a per-attempt force drawn from `hold_force_dist` on each pad) -> record one
 sample (the only render of the attempt besides planning) -> lift vertically at a fixed speed for a fixed time ->
-label from `env.evaluate()["success"]`.
+label from `env.evaluate()["success"]` -> hold still at the top (`stable_hold_time`) -> the pose-stable label
+(the object's rotation and slip in the hand since the capture, `lift_and_label`).
 
 Every phase is one loop over control steps on [B] tensors: sub-scenes finish their close independently through
 masks, never a Python loop over sub-scenes. The phases are public functions (`reset_episode`, `plan_grasp`,
@@ -22,7 +23,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 from mani_skill.agents.controllers.utils.kinematics import Kinematics
-from mani_skill.utils.geometry.rotation_conversions import matrix_to_quaternion
+from mani_skill.utils.geometry.rotation_conversions import (
+    matrix_to_quaternion,
+    quaternion_apply,
+    quaternion_invert,
+    quaternion_multiply,
+)
 from mani_skill.utils.structs.pose import Pose
 
 from maniskill_tactile import keys
@@ -30,7 +36,7 @@ from maniskill_tactile.grasp.planner import Grasp, GraspPerturbation, GraspPlann
 
 log = logging.getLogger(__name__)
 
-PHASES = ("reset", "plan", "approach", "close", "sense", "lift")
+PHASES = ("reset", "plan", "approach", "close", "sense", "lift", "hold")
 HOLD_FORCE_KINDS = ("fixed", "uniform", "log_uniform")
 GRAVITY = 9.81  # m/s^2, as in ManiSkill's scenes
 _FORCE_STREAM = 14  # third seed word: the force draw is independent of GraspPerturbation's (seed, attempt) stream
@@ -47,8 +53,13 @@ class HoldForce:
     ``per_weight``: ``low`` and ``high`` are multiples of the grasped object's weight m * g (N per N) instead of
     newtons, so every object is gripped from too weakly to amply whatever its mass (`forces` scales the draw).
 
-    ``cover`` (with per_weight; newtons ``[lo, hi]``): each object's range is widened to include lo-hi N, i.e. it
-    runs from min(low x weight, lo) to max(high x weight, hi). A predictor asked about fixed force levels (grasp
+    ``per_need``: ``low`` and ``high`` are multiples of the force a *centred* two-pad friction grasp of the object
+    needs on each pad, `need_force` = m g / (2 mu) (mu: the pad-object static friction PhysX applies), so the range
+    sits around where the friction law alone would decide and an off-centre grasp (a lever arm of the weight)
+    decides the rest. One of per_weight / per_need at most.
+
+    ``cover`` (with per_weight or per_need; newtons ``[lo, hi]``): each object's range is widened to include lo-hi N,
+    i.e. it runs from min(low x unit, lo) to max(high x unit, hi). A predictor asked about fixed force levels (grasp
     selection's ``hold_forces``) has then seen every level on every object: with 0.15-4 x weight alone the scissors'
     samples end at 3.2 N and the nine-hole peg's begin at 2.2 N, so 8 N and 1 N were extrapolations there.
     """
@@ -57,7 +68,8 @@ class HoldForce:
     low: float = 2.5  # N, or x the object's weight with per_weight (the fixed value for kind="fixed")
     high: float | None = None  # same unit, > low; required unless kind="fixed"
     per_weight: bool = False
-    cover: tuple[float, float] | None = None  # N, with per_weight: a range every object's range includes
+    per_need: bool = False  # low / high in multiples of need_force (m g / (2 mu)) instead
+    cover: tuple[float, float] | None = None  # N, with per_weight / per_need: a range every object's range includes
 
     def __post_init__(self):
         if self.kind not in HOLD_FORCE_KINDS:
@@ -66,11 +78,15 @@ class HoldForce:
             raise ValueError(f"HoldForce.low must be > 0 N, got {self.low}")
         if self.kind != "fixed" and (self.high is None or not self.high > self.low):
             raise ValueError(f"HoldForce({self.kind!r}) needs high > low, got low={self.low}, high={self.high}")
+        if self.per_weight and self.per_need:
+            raise ValueError("HoldForce: per_weight (low/high x m g) and per_need (low/high x m g / (2 mu)) are two "
+                             "units for the same range; set at most one, got both True")
         if self.cover is not None:
             cover = tuple(float(c) for c in self.cover)
-            if not self.per_weight or self.kind == "fixed":
-                raise ValueError("HoldForce.cover widens a per-weight range: it needs per_weight=True and a kind "
-                                 f"other than 'fixed', got kind={self.kind!r}, per_weight={self.per_weight}")
+            if not (self.per_weight or self.per_need) or self.kind == "fixed":
+                raise ValueError("HoldForce.cover widens a per-object range: it needs per_weight=True or "
+                                 f"per_need=True and a kind other than 'fixed', got kind={self.kind!r}, "
+                                 f"per_weight={self.per_weight}, per_need={self.per_need}")
             if len(cover) != 2 or not 0 < cover[0] < cover[1]:
                 raise ValueError(f"HoldForce.cover must be [lo, hi] newtons with 0 < lo < hi, got {self.cover!r}")
             self.cover = cover
@@ -92,19 +108,37 @@ class HoldForce:
             return low + u * (high - low)
         return np.exp(np.log(low) + u * (np.log(high) - np.log(low)))
 
-    def forces(self, seeds, masses) -> np.ndarray:
-        """[B] float64 newtons: `draw`, times each attempt's object weight (masses [B] kg) when ``per_weight``,
-        widened to ``cover`` where set."""
-        if not self.per_weight:
+    def forces(self, seeds, masses=None, frictions=None) -> np.ndarray:
+        """[B] float64 newtons: `draw`, times each attempt's object weight (masses [B] kg) when ``per_weight`` or
+        its `need_force` (masses and the pad-object frictions [B]) when ``per_need``, widened to ``cover`` where
+        set."""
+        if not (self.per_weight or self.per_need):
             return self.draw(seeds)
-        m = np.asarray(masses, dtype=np.float64).reshape(-1)
+        which = "per_weight" if self.per_weight else "per_need"
+        m = np.asarray(masses if masses is not None else [], dtype=np.float64).reshape(-1)
         if m.shape != (len(seeds),) or not (m > 0).all():
-            raise ValueError(f"HoldForce(per_weight=True) needs one positive mass per attempt, got {masses!r}")
+            raise ValueError(f"HoldForce({which}=True) needs one positive mass per attempt (kg), got {masses!r}")
+        if self.per_weight:
+            unit = m * GRAVITY
+        else:
+            mu = np.asarray(frictions if frictions is not None else [], dtype=np.float64).reshape(-1)
+            if mu.shape != (len(seeds),) or not (mu > 0).all():
+                raise ValueError("HoldForce(per_need=True) needs one positive pad-object friction coefficient per "
+                                 f"attempt, got {frictions!r}")
+            unit = need_force(m, mu)
         if self.cover is None:
-            return self.draw(seeds) * m * GRAVITY
-        weight = m * GRAVITY
-        low, high = np.minimum(self.low * weight, self.cover[0]), np.maximum(self.high * weight, self.cover[1])
+            return self.draw(seeds) * unit
+        low, high = np.minimum(self.low * unit, self.cover[0]), np.maximum(self.high * unit, self.cover[1])
         return self._span(self._unit(seeds), low, high)
+
+
+def need_force(masses, frictions):
+    """Newtons on each pad a centred two-pad friction grasp needs to carry the object: m g / (2 mu).
+
+    Two pads, each pressing with F, hold at most 2 mu F of tangential load; the weight m g is that load when the
+    grasp is centred (no moment). masses kg and frictions (the pad-object static friction, e.g. the env's
+    ``grip_friction``) broadcast as numpy arrays or torch tensors."""
+    return masses * GRAVITY / (2 * frictions)
 
 
 @dataclass
@@ -137,7 +171,14 @@ class EpisodeConfig:
     hold_time: float = 0.15  # s between the end of the close and the capture (forces settle); the minimum
     lift_height: float = 0.18  # m (TACTO: 60 x 3 mm)
     lift_speed: float = 0.3  # m/s
-    post_lift_time: float = 0.1  # s held at the top before the label is read
+    post_lift_time: float = 0.1  # s held at the top before the (lift) label is read
+    # the pose-stable label: held this much longer at the top, then the object's rotation and slip in the hand
+    # since the capture are read (>= 0.5 s: two quarter-periods of a 0.2 m handle swinging about a grasp 30 mm off
+    # its centre of mass, ~0.2 s each, so a grasp that lets the object turn has turned by then); 0 = read them
+    # with the lift label
+    stable_hold_time: float = 0.5
+    stable_max_rotation: float = 10.0  # degrees of the object's rotation in the hand, capture -> end of the hold
+    stable_max_slip: float = 0.01  # m its centre of mass moved in the hand over the same span
     touch_force: float = 0.2  # N: below this on both pads the grasp "missed"
     deform_threshold: float = 1e-4  # m: a tactile pixel counts as deformed beyond this (0.1 mm)
     min_deformed_pixels: int = 100  # per pad
@@ -147,6 +188,12 @@ class EpisodeConfig:
     def __post_init__(self):
         if isinstance(self.hold_force_dist, Mapping):  # a dict, or Hydra's DictConfig
             self.hold_force_dist = HoldForce(**self.hold_force_dist)
+        for name in ("stable_hold_time", "stable_max_rotation", "stable_max_slip"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v < 0 or \
+                    (name != "stable_hold_time" and v == 0):
+                raise ValueError(f"EpisodeConfig.{name} must be a finite number "
+                                 f"{'>= 0 s' if name == 'stable_hold_time' else '> 0'}, got {v!r}")
 
 
 @dataclass
@@ -157,6 +204,7 @@ class EpisodeResult:
     label: np.ndarray  # [B] bool, evaluate()["success"] after the lift
     reject_reason: list[str]  # "" = kept, else one of keys.REJECT_*
     timings: dict[str, float] = field(default_factory=dict)  # seconds per phase (PHASES)
+    label_stable: np.ndarray | None = None  # [B] bool, the pose-stable label (`lift_and_label`)
 
 
 # ------------------------------------------------------------------------------------------------ commands
@@ -277,6 +325,10 @@ class GraspExecution:
     close_reached: torch.Tensor | None = None  # [B] bool, both pads reached force_threshold during the close
     close_deformed: torch.Tensor | None = None  # [B,2] deformed pixels per pad at the end of the close (HoldForce)
     close_forces: torch.Tensor | None = None  # [B,2] N, pad forces at the end of the close (HoldForce)
+    in_hand: tuple[torch.Tensor, torch.Tensor] | None = None  # `object_in_hand` at the capture
+    hold_rotation: torch.Tensor | None = None  # [B] deg, the object's rotation in the hand, capture -> end of hold
+    hold_slip: torch.Tensor | None = None  # [B] m, its centre of mass's motion in the hand over the same span
+    label_stable: torch.Tensor | None = None  # [B] bool: lift label, rotation and slip below the thresholds
 
 
 def reset_episode(env, seeds: list[int]) -> Commander:
@@ -314,7 +366,9 @@ def plan_grasp(
         if config is not None and perturbation.redraws > 0:
             seen = torch.where((depth > 0) & torch.isfinite(depth), depth, torch.full_like(depth, float("nan")))
             points = deproject(seen, cam["intrinsic"], cam["cam2world"]).flatten(1, 2)
-            grasp, _ = perturbation.apply_clear(grasp, seeds, points, _open_width(grasp, config, commander or Commander(base)))
+            cmd = commander or Commander(base)
+            # each draw is checked with its own opening (along the axis the planned width changes with the draw)
+            grasp, _ = perturbation.apply_clear(grasp, seeds, points, lambda g: _open_width(g, config, cmd))
         else:
             grasp = perturbation.apply(grasp, seeds)
     return grasp
@@ -346,13 +400,17 @@ def execute_grasp(
     squeeze = cfg.hold_force_dist is not None
     if squeeze:
         seeds = [int(x) for x in np.atleast_1d(base._episode_seed)] if seeds is None else seeds
-        masses = None
-        if cfg.hold_force_dist.per_weight:
-            if not hasattr(base, "object_masses"):
-                raise ValueError(f"HoldForce(per_weight=True) needs an env with `object_masses` (the grasped object's "
-                                 f"mass per sub-scene, as TactileGraspStability-v1 has); {type(base).__name__} has none")
+        dist, masses, frictions = cfg.hold_force_dist, None, None
+        if dist.per_weight or dist.per_need:
+            needs = ("object_masses",) + (("grip_friction",) if dist.per_need else ())
+            for attr in needs:
+                if not hasattr(base, attr):
+                    raise ValueError(f"HoldForce({'per_weight' if dist.per_weight else 'per_need'}=True) needs an env "
+                                     f"with {' and '.join(needs)} (per sub-scene: the object's mass, the pad-object "
+                                     f"friction; TactileGraspStability-v1 has them); {type(base).__name__} lacks {attr}")
             masses = base.object_masses.cpu().numpy()
-        hold_force = torch.as_tensor(cfg.hold_force_dist.forces(seeds, masses), dtype=torch.float32, device=base.device)
+            frictions = base.grip_friction.cpu().numpy() if dist.per_need else None
+        hold_force = torch.as_tensor(dist.forces(seeds, masses, frictions), dtype=torch.float32, device=base.device)
     else:
         hold_force = torch.full((base.num_envs,), float(cfg.hold_force), device=base.device)
     timings = {} if timings is None else timings
@@ -422,10 +480,11 @@ def execute_grasp(
     data = base.capture_sample()
     width = base.gripper_width()
     obj_pose = base.obj.pose.raw_pose.clone()
+    in_hand = object_in_hand(base)
     timings["sense"] = timings.get("sense", 0.0) + time.perf_counter() - t
     return GraspExecution(
         grasp, data, width, obj_pose, grasp_q, hold_w, unstable, disturbed, cmd, hold_force, squeeze, reached,
-        close_deformed, close_forces,
+        close_deformed, close_forces, in_hand,
     )
 
 
@@ -460,6 +519,7 @@ def squeeze_to(env, ex: GraspExecution, force, config: EpisodeConfig | None = No
     ex.data = base.capture_sample()
     ex.width = base.gripper_width()
     ex.obj_pose = base.obj.pose.raw_pose.clone()
+    ex.in_hand = object_in_hand(base)
     timings["sense"] = timings.get("sense", 0.0) + time.perf_counter() - t
     return ex
 
@@ -508,7 +568,12 @@ def lift_and_label(
 ) -> torch.Tensor:
     """Lift an executed grasp straight up at fixed speed for a fixed time; [B] bool label from `evaluate()`.
 
-    Updates `ex.unstable` and `ex.hold_w`; an attempt that went unstable anywhere is labelled a failure.
+    The lift label (the paper's) is read `post_lift_time` after the top is reached, exactly as before the hold
+    existed; then the hand holds still at the top for `stable_hold_time` more and the pose-stable label is set in
+    ``ex`` (`hold_rotation`, `hold_slip`, `label_stable`): the lift label, and the object turned less than
+    `stable_max_rotation` and its centre of mass moved less than `stable_max_slip` in the hand (TCP frame) since
+    the capture. Updates `ex.unstable` and `ex.hold_w`; an attempt that went unstable anywhere is labelled a
+    failure (both labels; unstable before the lift label: the lift label's failure).
     """
     cfg = config or EpisodeConfig()
     base = env.unwrapped
@@ -526,15 +591,54 @@ def lift_and_label(
         log.warning("IK found no lift for grasps %s", grasp.as_array().tolist())
         ex.unstable[:] = True
         path = [ex.grasp_q] * n_lift
-    for arm_q in path + path[-1:] * int(round(cfg.post_lift_time / base.control_timestep)):
+    def hold(arm_q):
         step(cmd.action(arm_q, ex.hold_w))
         if ex.squeeze_servo:
             ex.hold_w = _squeeze_servo(base, cmd, cfg, ex.hold_w, ex.hold_force)[0]
         else:
             ex.hold_w = _servo(base, cmd, cfg, ex.hold_w)
+
+    for arm_q in path + path[-1:] * int(round(cfg.post_lift_time / base.control_timestep)):
+        hold(arm_q)
     label = base.evaluate()["success"] & ~ex.unstable
     timings["lift"] = timings.get("lift", 0.0) + time.perf_counter() - t
+    t = time.perf_counter()
+    for _ in range(int(round(cfg.stable_hold_time / base.control_timestep))):
+        hold(path[-1])  # the same force-limited hold: what a robot carrying the object does
+    if ex.in_hand is None:  # an execution made without the capture's in-hand pose: measure from now
+        ex.in_hand = object_in_hand(base)
+    ex.hold_rotation, ex.hold_slip = hand_motion(ex.in_hand, object_in_hand(base))
+    ex.label_stable = (label & ~ex.unstable & (ex.hold_rotation < cfg.stable_max_rotation)
+                       & (ex.hold_slip < cfg.stable_max_slip))
+    timings["hold"] = timings.get("hold", 0.0) + time.perf_counter() - t
     return label
+
+
+def object_in_hand(base) -> tuple[torch.Tensor, torch.Tensor]:
+    """The object in the hand's (TCP) frame now: ([B,4] wxyz rotation, [B,3] m centre-of-mass position)."""
+    rel = base.agent.tcp.pose.inv() * base.obj.pose
+    com_local = getattr(base, "object_com_local", None)
+    com = rel.p if com_local is None else rel.p + quaternion_apply(rel.q, com_local.to(rel.p))
+    return rel.q.clone(), com.clone()
+
+
+def hand_motion(before: tuple[torch.Tensor, torch.Tensor], after: tuple[torch.Tensor, torch.Tensor]
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """([B] degrees, [B] m) between two `object_in_hand` readings: the angle of the relative rotation (axis-angle,
+    0-180) and the distance the centre of mass moved in the hand. Non-finite readings give NaN."""
+    dq = quaternion_multiply(after[0], quaternion_invert(before[0]))
+    angle = 2 * torch.atan2(torch.linalg.norm(dq[:, 1:], dim=1), dq[:, 0].abs())
+    return torch.rad2deg(angle), torch.linalg.norm(after[1] - before[1], dim=1)
+
+
+def stable_columns(ex: GraspExecution) -> dict[str, np.ndarray]:
+    """The pose-stable dataset columns of a lifted grasp (keys.HOLD_ROTATION_DEG, HOLD_SLIP_MM, LABEL_STABLE); {}
+    before `lift_and_label` has run (a capture-only sample, e.g. a grasp-selection candidate's, has none)."""
+    if ex.label_stable is None:
+        return {}
+    return {keys.HOLD_ROTATION_DEG: ex.hold_rotation.detach().cpu().numpy().astype(np.float32),
+            keys.HOLD_SLIP_MM: (ex.hold_slip.detach().cpu().numpy() * 1000).astype(np.float32),
+            keys.LABEL_STABLE: ex.label_stable.detach().cpu().numpy().astype(np.uint8)}
 
 
 def release_and_retreat(
@@ -624,8 +728,10 @@ def reject_reasons(ex: GraspExecution, config: EpisodeConfig | None = None) -> l
 
 
 def episode_sample(env, seeds: list[int], ex: GraspExecution, label: torch.Tensor) -> dict[str, np.ndarray]:
-    """The dataset row (keys.py -> [B, ...] arrays) of an executed, labelled grasp."""
-    return _sample(env.unwrapped, seeds, ex.data, ex.grasp, ex.width, ex.obj_pose, label, ex.hold_force)
+    """The dataset row (keys.py -> [B, ...] arrays) of an executed, labelled grasp (with `stable_columns` once
+    lifted)."""
+    return _sample(env.unwrapped, seeds, ex.data, ex.grasp, ex.width, ex.obj_pose, label, ex.hold_force) \
+        | stable_columns(ex)
 
 
 # ------------------------------------------------------------------------------------------------ episode
@@ -658,7 +764,8 @@ def run_grasp_episode(
     reasons = reject_reasons(ex, cfg)
     sample = episode_sample(env, seeds, ex, label)
     return EpisodeResult(
-        sample=sample, label=label.cpu().numpy().astype(bool), reject_reason=reasons, timings=timings
+        sample=sample, label=label.cpu().numpy().astype(bool), reject_reason=reasons, timings=timings,
+        label_stable=ex.label_stable.cpu().numpy().astype(bool),
     )
 
 
@@ -697,6 +804,11 @@ def _reject_reasons(cfg: EpisodeConfig, data: dict, unstable, disturbed, close_r
     return reasons
 
 
+def _or_nan(x: torch.Tensor | None, n: int) -> np.ndarray:
+    """[n] float32: x, or NaN where the grasp has no such value (no footprint)."""
+    return np.full(n, np.nan, dtype=np.float32) if x is None else x.detach().cpu().numpy().astype(np.float32)
+
+
 def _sample(base, seeds, data, grasp: Grasp, width, obj_pose, label, hold_force) -> dict[str, np.ndarray]:
     def np_(x):
         return x.detach().cpu().numpy()
@@ -715,10 +827,16 @@ def _sample(base, seeds, data, grasp: Grasp, width, obj_pose, label, hold_force)
         keys.GRASP: np_(grasp.as_array()).astype(np.float32),
         keys.GRASP_LEVER: (np_(lever).astype(np.float32) if (lever := grasp.lever()) is not None
                            else np.full(len(seeds), np.nan, dtype=np.float32)),
+        keys.GRASP_ALONG: _or_nan(grasp.along_offset(), len(seeds)),
+        keys.GRASP_HALF_LENGTH: _or_nan(grasp.half_length(), len(seeds)),
+        keys.GRASP_SPREAD: (np_(grasp.spread).astype(np.int8) if grasp.spread is not None
+                            else np.full(len(seeds), -1, dtype=np.int8)),
         keys.OBJECT_POSE: np_(obj_pose).astype(np.float32),
         keys.OBJECT_ID: np.array(base.sub_object_ids, dtype=object),
         keys.MESH_SOURCE: np.array(base.sub_mesh_sources, dtype=object),
         keys.SCALE: np.array(base.sub_scales, dtype=np.float32),
         keys.SEED: np.array(seeds, dtype=np.int64),
         keys.LABEL: np_(label).astype(np.uint8),
+        keys.NEED_FORCE: (np_(need_force(base.object_masses, base.grip_friction)).astype(np.float32)
+                          if hasattr(base, "grip_friction") else np.full(len(seeds), np.nan, dtype=np.float32)),
     }

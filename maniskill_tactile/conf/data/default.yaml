@@ -2,6 +2,7 @@ _target_: lightning_module.data.GraspDataModule
 root: ${oc.env:MST_DATASET,data/dataset}  # a v1 dataset folder (docs/dataset_format.md)
 modalities: ${modality.modalities}
 touch_source: rgb     # rgb | deformation
+label: lift           # lift (the paper's: the object rose with the hand) | stable (lifted, and it neither turned nor slid in the hand during the hold at the top; docs/task.md)
 n_samples: null       # known-object budget N (null = all), drawn stratified by object + label
 fold: 0
 n_folds: 3
