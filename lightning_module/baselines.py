@@ -10,6 +10,12 @@ are not independent draws — an interval that resamples episodes is too narrow.
 - *always-majority*: the majority label of all the fold's training rows (the only label rule that can speak for
   an object never trained on);
 - *mass rule*: success iff the catalog mass is below (or above) one threshold, both fitted on the training rows;
+- *Coulomb rule*: success iff the weaker pad's force >= c x the object's mass (two pads of friction mu hold when
+  2 mu F >= m g), the one parameter c fitted on the training rows;
+- *per-object force threshold*: success iff the weaker pad's force >= the object's own threshold, fitted on that
+  object's training rows (an object without rows gets one threshold fitted on all rows);
+- *lever rule*: a per-object logistic in ln(force) and the grasp's visible lever (`ObjectForceRule` with its
+  lever term), success iff P >= 0.5;
 - *within-object AUROC*: how well P(success) ranks the grasps of one object, averaged over objects;
 - *cluster bootstrap*: a percentile interval of a pooled mean that resamples whole objects.
 
@@ -201,6 +207,125 @@ def fit_object_force_rule(object_id, force, label, ridge: float = 0.1, lever=Non
                            lever=(float(w[-1]) / LEVER_UNIT, float(pc) / LEVER_UNIT))
 
 
+def fit_threshold(x, label) -> tuple[float, float]:
+    """(t, training accuracy) of the rule "success iff x >= t" with the best accuracy on (x, label): t is the
+    lowest training value reaching it (+inf: always failure), so the fit is deterministic and a separable set gets
+    its smallest success. Sorts once: O(n log n)."""
+    x, y = np.asarray(x, dtype=np.float64).reshape(-1), np.asarray(label).astype(int).reshape(-1)
+    if not len(x) or len(x) != len(y) or not np.isfinite(x).all():
+        raise ValueError(f"fit_threshold: one finite value per label needed, got {len(x)} values for {len(y)} labels")
+    order = np.argsort(x, kind="stable")
+    xs, ys = x[order], y[order]
+    u, first = np.unique(xs, return_index=True)
+    fail_below = np.concatenate([[0], np.cumsum(1 - ys)])[first]  # failures with x < u_k: called failures
+    succ_above = ys.sum() - np.concatenate([[0], np.cumsum(ys)])[first]  # successes with x >= u_k: called held
+    correct = np.append(fail_below + succ_above, len(ys) - ys.sum())
+    k = int(np.argmax(correct))  # the first maximum: the lowest threshold
+    return float(np.append(u, np.inf)[k]), float(correct[k] / len(ys))
+
+
+@dataclass(frozen=True)
+class CoulombRule:
+    """Success iff ``force >= c * mass``: two pads of friction mu hold an object of mass m when 2 mu F >= m g, so
+    c = g / (2 mu) (N/kg) is the rule's one parameter; ``force`` is the weaker pad's (N)."""
+
+    c: float
+    train_acc: float
+
+    def predict(self, force, mass) -> np.ndarray:
+        return (np.asarray(force, dtype=np.float64) >= self.c * np.asarray(mass, dtype=np.float64)).astype(int)
+
+    def describe(self) -> str:
+        if math.isinf(self.c):
+            return "always failure"
+        mu = 9.81 / (2 * self.c) if self.c > 0 else float("inf")
+        return f"c = {self.c:.2f} N/kg (mu = g / 2c = {mu:.2f})"
+
+
+def fit_coulomb_rule(force, mass, label) -> CoulombRule:
+    """`CoulombRule` from training rows: the weaker pad's force (N), the object's mass (kg, > 0), 0/1 labels."""
+    f, m = np.asarray(force, dtype=np.float64).reshape(-1), np.asarray(mass, dtype=np.float64).reshape(-1)
+    if len(f) != len(m) or not (m > 0).all():
+        raise ValueError(f"fit_coulomb_rule: one mass > 0 kg per force needed, got {len(m)} masses for {len(f)} "
+                         f"forces, {int((~(m > 0)).sum())} not > 0")
+    c, acc = fit_threshold(f / m, label)
+    return CoulombRule(c=c, train_acc=acc)
+
+
+@dataclass(frozen=True)
+class ObjectThresholdRule:
+    """Success iff the force >= the object's threshold (N), one per training object, fitted on its rows; an object
+    without rows gets ``pooled``, one threshold fitted on all training rows."""
+
+    threshold: Mapping[str, float]
+    pooled: float
+
+    def thresholds(self, object_id) -> np.ndarray:
+        return np.array([self.threshold.get(o, self.pooled) for o in object_names(object_id)], dtype=np.float64)
+
+    def predict(self, object_id, force) -> np.ndarray:
+        f = np.asarray(force, dtype=np.float64).reshape(-1)
+        t = self.thresholds(object_id)
+        if len(t) != len(f):
+            raise ValueError(f"ObjectThresholdRule: one force per object id, got {len(f)} forces for {len(t)} ids")
+        return (f >= t).astype(int)
+
+    def describe(self) -> str:
+        t = np.array([v for v in self.threshold.values() if np.isfinite(v)])
+        spread = f"{np.min(t):.2f}-{np.max(t):.2f} N" if len(t) else "none finite"
+        return f"{len(self.threshold)} thresholds, {spread}"
+
+
+def fit_object_threshold_rule(object_id, force, label) -> ObjectThresholdRule:
+    """`ObjectThresholdRule` from training rows: object ids, forces (N) and 0/1 labels."""
+    ids, f, y = np.array(object_names(object_id)), np.asarray(force, dtype=np.float64).reshape(-1), np.asarray(label)
+    if not len(ids) or not len(ids) == len(f) == len(y):
+        raise ValueError(f"fit_object_threshold_rule: object_id, force and label need one entry per row, got "
+                         f"{len(ids)}, {len(f)}, {len(y)}")
+    return ObjectThresholdRule(threshold={o: fit_threshold(f[ids == o], y[ids == o])[0] for o in np.unique(ids)},
+                               pooled=fit_threshold(f, y)[0])
+
+
+MIN_FORCE = 1e-3  # N: the floor of a force the lever rule takes the log of (a pad that read nothing)
+
+
+def force_rule_correctness(train, test, mass: Mapping[str, float]) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """The force rules fitted on one fold's ``train`` rows and scored on its ``test`` rows (DataFrames with
+    object_id, label (0/1), pad_force (the weaker pad's, N) and, for the lever rule, lever (m, `keys.GRASP_LEVER`)).
+
+    Returns ({rule: 0/1 correctness per test row}, {rule: what was fitted}) for ``FORCE_RULES``: the Coulomb rule
+    (needs ``mass`` {object_id: kg} for every row's object), the per-object force threshold and the lever rule (left
+    out where a row has no finite lever)."""
+    y_tr, y_te = train["label"].to_numpy().astype(int), test["label"].to_numpy().astype(int)
+    f_tr, f_te = (d["pad_force"].to_numpy(dtype=np.float64) for d in (train, test))
+    o_tr, o_te = (np.array(object_names(d["object_id"])) for d in (train, test))
+    missing = sorted((set(o_tr) | set(o_te)) - set(mass))
+    if missing:
+        raise KeyError(f"force_rule_correctness: no mass for objects {missing}")
+    m_tr, m_te = (np.array([float(mass[o]) for o in ids]) for ids in (o_tr, o_te))
+    correct, fitted = {}, {}
+    coulomb = fit_coulomb_rule(f_tr, m_tr, y_tr)
+    correct["coulomb"], fitted["coulomb"] = (coulomb.predict(f_te, m_te) == y_te).astype(int), coulomb.describe()
+    threshold = fit_object_threshold_rule(o_tr, f_tr, y_tr)
+    correct["force_threshold"] = (threshold.predict(o_te, f_te) == y_te).astype(int)
+    fitted["force_threshold"] = threshold.describe()
+    if "lever" in train.columns and "lever" in test.columns:
+        l_tr, l_te = (d["lever"].to_numpy(dtype=np.float64) for d in (train, test))
+        if np.isfinite(l_tr).all() and np.isfinite(l_te).all():
+            lever = fit_object_force_rule(o_tr, np.maximum(f_tr, MIN_FORCE), y_tr, lever=l_tr)
+            p = lever.probability(o_te, np.maximum(f_te, MIN_FORCE), l_te)
+            correct["lever_rule"] = ((p >= 0.5).astype(int) == y_te).astype(int)
+            fitted["lever_rule"] = f"lever term {lever.lever[0] * LEVER_UNIT:+.2f} logit per cm"
+    return correct, fitted
+
+
+def best_rule(stats: dict, candidates) -> str | None:
+    """The rule among ``candidates`` with the highest pooled accuracy in a `summarize` result (ties: the first
+    named); None when none was scored. Chosen on the test rows, so the learned set meets its strongest rival."""
+    present = [r for r in candidates if r in stats["rules"]]
+    return max(present, key=lambda r: stats["rules"][r]["acc"]) if present else None
+
+
 @dataclass(frozen=True)
 class ForceTable:
     """One commanded hold force per object: the lowest calibration level at which no grasp of the object dropped
@@ -257,6 +382,57 @@ def within_object_aurocs(prob, label, object_id) -> dict[str, float]:
     return out
 
 
+NEED_MULTIPLES = (1.0, 1.5, 2.0, 3.0)
+"""Edges of the force bins in multiples of the force a centred grasp needs (`keys.NEED_FORCE`): below 1x, 1-1.5x,
+1.5-2x, 2-3x, above 3x."""
+
+
+def force_bins(object_id, force, need=None, n_quantiles: int = 4) -> np.ndarray:
+    """A bin id per row, so that within one (object, bin) the force is nearly fixed: with ``need`` (N, the force a
+    centred grasp of the row's object needs) the bin of force / need among `NEED_MULTIPLES`; without, the row's
+    ``n_quantiles``-quantile of the force among its object's rows (quartiles by default; ties share a bin)."""
+    ids, f = np.array(object_names(object_id)), np.asarray(force, dtype=np.float64).reshape(-1)
+    if len(ids) != len(f):
+        raise ValueError(f"force_bins: one force per object id, got {len(f)} forces for {len(ids)} ids")
+    if need is not None:
+        n = np.asarray(need, dtype=np.float64).reshape(-1)
+        if len(n) != len(f) or not (n > 0).all():
+            raise ValueError(f"force_bins: one need > 0 N per row, got {len(n)} for {len(f)} rows")
+        return np.searchsorted(np.asarray(NEED_MULTIPLES), f / n, side="right")
+    out = np.zeros(len(f), dtype=int)
+    for o in np.unique(ids):
+        rows = ids == o
+        rank = (rankdata(f[rows], method="max") - 1) / rows.sum()  # share of the object's rows below or tied
+        out[rows] = np.minimum((rank * n_quantiles).astype(int), n_quantiles - 1)
+    return out
+
+
+def within_bin_aurocs(prob, label, object_id, bins) -> dict[tuple[str, int], float]:
+    """{(object_id, bin): AUROC of ``prob`` among those rows}, for the cells holding both classes: how well a
+    quantity ranks the grasps of one object held at one force (`force_bins`)."""
+    ids, b = np.array(object_names(object_id)), np.asarray(bins).reshape(-1)
+    p, y = np.asarray(prob, dtype=np.float64).reshape(-1), np.asarray(label).astype(int).reshape(-1)
+    out = {}
+    for o, k in sorted(set(zip(ids.tolist(), b.tolist(), strict=True))):
+        rows = (ids == o) & (b == k)
+        a = auroc(p[rows], y[rows])
+        if a is not None:
+            out[(o, int(k))] = a
+    return out
+
+
+def mixed_bins(label, object_id, bins, low: float = 0.2, high: float = 0.8, min_rows: int = 5) -> dict[str, list]:
+    """{object_id: [its bins whose success share lies in [low, high]]} for the objects that have one (a bin with
+    at least ``min_rows`` rows): where the force alone leaves the outcome open, so something else must decide."""
+    ids, b, y = np.array(object_names(object_id)), np.asarray(bins).reshape(-1), np.asarray(label).astype(int)
+    out: dict[str, list] = {}
+    for o, k in sorted(set(zip(ids.tolist(), b.tolist(), strict=True))):
+        rows = (ids == o) & (b == k)
+        if rows.sum() >= min_rows and low <= y[rows].mean() <= high:
+            out.setdefault(o, []).append(int(k))
+    return out
+
+
 def cluster_bootstrap(values, clusters, n_boot: int = 2000, seed: int = 0, level: float = 0.95,
                       chunk: int = 250) -> tuple[float, float]:
     """Percentile interval of the pooled mean of ``values`` when whole clusters are resampled with replacement.
@@ -283,8 +459,26 @@ def cluster_bootstrap(values, clusters, n_boot: int = 2000, seed: int = 0, level
     return float(lo), float(hi)
 
 
-RULES = ("object_majority", "always_majority", "mass_rule")
-"""The baselines ``rule_correctness`` adds, as columns ``correct_<rule>``, beside ``correct_model``."""
+RULES = ("object_majority", "always_majority", "mass_rule", "coulomb", "force_threshold", "lever_rule")
+"""The baselines ``rule_correctness`` (the first three) and ``force_rule_correctness`` (the rest) add, as columns
+``correct_<rule>``, beside ``correct_model``."""
+FORCE_RULES = ("coulomb", "force_threshold", "lever_rule")
+"""The rules that read the force: the rivals of a learned set that reads it too."""
+USES = {
+    "object_majority": "which object",
+    "always_majority": "nothing (the training rows' label share)",
+    "mass_rule": "the object's mass",
+    "coulomb": "the object's mass + the weaker pad's force",
+    "force_threshold": "which object + the weaker pad's force",
+    "lever_rule": "which object + the weaker pad's force + the visible lever (overhead depth)",
+}
+"""What each rule knows of a test row: the information a learned set must also have to be compared with it."""
+USES_UNSEEN = {
+    **USES,
+    "force_threshold": "the weaker pad's force (one threshold of all training rows: the object is unseen)",
+    "lever_rule": "the weaker pad's force + the visible lever (one fit of all training rows: the object is unseen)",
+}
+"""``USES`` for an object without training rows (unknown objects), where the per-object rules fall back."""
 
 
 def rule_correctness(rows, counts: TrainCounts | None = None, mass: Mapping[str, float] | None = None,
@@ -316,7 +510,8 @@ def summarize(rows, n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> d
         {"n_samples": distinct sample ids, "n_evaluations": rows, "n_objects": distinct objects,
          "rules": {"model" | <rule>: {"acc": pooled mean, "fold_mean", "fold_std": over runs, "ci": (lo, hi)}},
          "minus": {<rule>: {"diff": pooled acc(model) - acc(rule), "ci": (lo, hi)}},
-         "within_auroc": {"mean": over (run, object) pairs with both classes or None, "pairs", "objects"}}
+         "within_auroc": {"mean": over (run, object) pairs with both classes or None, "pairs", "objects"},
+         "within_bin_auroc": as within_auroc over (run, object, force bin) cells, where rows has force_bin}
 
     Every interval is ``cluster_bootstrap`` over objects with the same seed, so each rule is resampled on the
     same objects; a difference is paired row by row."""
@@ -338,4 +533,9 @@ def summarize(rows, n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> d
              for o, a in within_object_aurocs(g["prob"], g["label"], g["object_id"]).items()]
     out["within_auroc"] = {"mean": float(np.mean([a for _, a in pairs])) if pairs else None, "pairs": len(pairs),
                            "objects": len({o for o, _ in pairs})}
+    if "force_bin" in rows.columns:  # (run, object, force bin) cells: the model's ranking at a nearly fixed force
+        cells = [(c, a) for _, g in rows.groupby("run")
+                 for c, a in within_bin_aurocs(g["prob"], g["label"], g["object_id"], g["force_bin"]).items()]
+        out["within_bin_auroc"] = {"mean": float(np.mean([a for _, a in cells])) if cells else None,
+                                   "cells": len(cells), "objects": len({o for (o, _), _ in cells})}
     return out

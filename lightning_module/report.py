@@ -7,7 +7,10 @@ into ``--out`` (default ``<first runs folder>/report``):
   the three best sets), Table III (unknown objects per modality set), a confusion summary and, when present, the
   grasp-selection table — each beside the paper's numbers, marked as the paper's, and Tables I–III beside their
   baselines (per-object majority, mass rule, always-majority; ``lightning_module.baselines``) with intervals that
-  resample whole objects, a within-object AUROC and the distinct samples beside the model evaluations;
+  resample whole objects, a within-object AUROC and the distinct samples beside the model evaluations; where the
+  runs' dataset is at hand, also the force rules (Coulomb rule, per-object force threshold, lever rule), fitted per
+  fold on the rows the model trained on and scored on its label, each set's gain over the best rule with the same
+  information, and a within-(object, force-bin) AUROC;
 - ``table1.csv``, ``table2.csv``, ``table3.csv``, ``baselines.csv``, ``confusion.csv``;
 - ``accuracy_vs_n.png``: accuracy against training-set size, mean ± std bands over folds;
 - ``samples.png``: a Fig. 1-style sample grid when ``--dataset`` is given.
@@ -16,16 +19,23 @@ into ``--out`` (default ``<first runs folder>/report``):
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import logging
 import math
 from collections import defaultdict
 from pathlib import Path
 
+import h5py
+import numpy as np
 import pandas as pd
+import yaml
 from matplotlib.figure import Figure
 
+from maniskill_tactile import keys
 from maniskill_tactile.dataset.card import collection_config
+from maniskill_tactile.dataset.index import read_index
+from maniskill_tactile.dataset.layout import index_path
 from maniskill_tactile.dataset.viewer import render_grid
 from maniskill_tactile.grasp_selection.results import (
     episode_details,
@@ -41,7 +51,20 @@ from maniskill_tactile.grasp_selection.rule import also_chooses
 from maniskill_tactile.objects.catalog import CATALOG
 from maniskill_tactile.objects.user import parse_user_object
 
-from .baselines import fit_mass_rule, rule_correctness, summarize
+from .baselines import (
+    FORCE_RULES,
+    USES,
+    USES_UNSEEN,
+    best_rule,
+    check_counts,
+    fit_mass_rule,
+    force_bins,
+    force_rule_correctness,
+    object_names,
+    rule_correctness,
+    summarize,
+)
+from .folds import budget_indices
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +72,12 @@ BASELINE_LABELS = {
     "object_majority": "per-object majority",
     "always_majority": "always-majority",
     "mass_rule": "mass rule",
+    "coulomb": "Coulomb rule",
+    "force_threshold": "per-object force threshold",
+    "lever_rule": "lever rule",
 }
+LABEL_KEYS = keys.LABEL_KEYS
+"""The train config's ``data.label`` -> the dataset key of the label a run trained on."""
 N_BOOT = 2000  # bootstrap replicates of every interval; seeded (BOOT_SEED), so a report is reproducible
 BOOT_SEED = 0
 
@@ -68,6 +96,7 @@ PAPER_LABELS = {
     "force": "F",
     "vision_force": "V+F",  # not in the paper: what the friction law needs, which object and how hard it is held
     "vision_hold": "V+H",  # not in the paper: as V+F with the commanded hold force instead of the measured pad forces
+    "vision_touch_left_force": "V+T(L)+F",  # not in the paper: what touch adds to V+F
 }
 PAPER_TABLE1 = {  # accuracy % mean, std
     "vision_depth_touch_both": (82.7, 0.6),
@@ -161,6 +190,119 @@ def _predictions(run: dict) -> pd.DataFrame | None:
     return run["_pred"]
 
 
+def declared_label(run: dict) -> str | None:
+    """The dataset key of the label the run trained on, as its metrics.json (``label``) or its Hydra config
+    (``.hydra/config.yaml``: ``data.label``, "lift" | "stable") names it; None when neither does (older runs)."""
+    value = run.get("label")
+    config = Path(run["_path"]).parent / ".hydra" / "config.yaml"
+    if value is None and config.is_file():
+        try:
+            value = ((yaml.safe_load(config.read_text()) or {}).get("data") or {}).get("label")
+        except yaml.YAMLError as e:
+            log.warning("%s: not read (%s)", config, e)
+    if value is None or "${" in str(value):  # an interpolation this reader cannot resolve
+        return None
+    return LABEL_KEYS.get(str(value), str(value))
+
+
+def _shard_column(f: h5py.File, key: str, rows: np.ndarray) -> np.ndarray | None:
+    return f[key][:][rows] if key in f else None
+
+
+@functools.lru_cache(maxsize=8)
+def _dataset_rows(root: str, label_key: str, stamp: float) -> pd.DataFrame:
+    index = read_index(root, check_shards=False)
+    n = len(index)
+    cols = {c: np.full(n, np.nan) for c in ("label", "pad_force", "hold_force", "lever", "need_force")}
+    for shard, pos in index.groupby("shard").indices.items():
+        rows = index["row"].to_numpy()[pos]
+        with h5py.File(Path(root) / shard, "r") as f:
+            for col, key in (("hold_force", keys.HOLD_FORCE), ("lever", keys.GRASP_LEVER),
+                             ("need_force", keys.NEED_FORCE), ("label", label_key)):
+                v = _shard_column(f, key, rows) if col != "label" or label_key not in index.columns else None
+                if v is not None:
+                    cols[col][pos] = v
+            pad = _shard_column(f, keys.PAD_FORCE, rows)
+            if pad is not None:
+                cols["pad_force"][pos] = np.min(pad, axis=1)
+    if label_key in index.columns:
+        cols["label"] = index[label_key].to_numpy(dtype=np.float64)
+    keep = [c for c in ("sample_id", "object_id", "split", "seed", "candidate") if c in index.columns]
+    out = index[keep].assign(**cols)
+    out["object_id"] = object_names(out["object_id"])
+    need = out["need_force"].to_numpy() if np.isfinite(out["need_force"]).all() and (out["need_force"] > 0).all() \
+        else None  # fmt: skip
+    hold = out["hold_force"].to_numpy()
+    out["force_bin"] = force_bins(out["object_id"], hold, need) if np.isfinite(hold).all() else -1
+    return out
+
+
+def dataset_rows(root, label_key: str = keys.LABEL) -> pd.DataFrame:
+    """Every row of a dataset in index.csv order: sample_id, object_id, split, seed (and candidate), ``label`` =
+    the dataset's ``label_key`` (the index column, or the shards' dataset), pad_force (the weaker pad's, N),
+    hold_force (N), lever (m, `keys.GRASP_LEVER`), need_force (N) — NaN where the shards lack one — and
+    force_bin (`baselines.force_bins` of the hold force: in multiples of need_force where every row has one, else
+    the object's quartiles). Read once per dataset and label (cached on index.csv's modification time)."""
+    path = index_path(root)
+    return _dataset_rows(str(root), label_key, path.stat().st_mtime)
+
+
+def fold_rows(run: dict) -> tuple[pd.DataFrame, pd.DataFrame] | None:
+    """(the run's dataset rows indexed by sample_id, with the label it trained on; the rows it trained on —
+    training and validation, the rows of ``train_counts``), or None (the force rules are left out, with a warning
+    saying why). The training rows are metrics.json ``train_sample_ids`` where it has them; else the run's budget
+    (`folds.budget_indices` of its ``n_samples`` and ``split_seed``) less its test rows, checked against its
+    ``train_counts``. The label is the one the run names (`declared_label`), else the dataset's label whose values
+    match the run's predictions: the baselines are scored on the label the model was."""
+    if "_fold_rows" in run:
+        return run["_fold_rows"]
+    run["_fold_rows"] = None
+    pred, where = _predictions(run), run["_path"]
+    if pred is None or not run.get("dataset") or "train_counts" not in run:
+        return None
+    root = Path(run["dataset"])
+    if not index_path(root).is_file():
+        log.warning("%s: force rules left out: its dataset %s is not on this machine", where, root)
+        return None
+    declared = declared_label(run)
+    why = []
+    for key in [declared] if declared else [keys.LABEL, LABEL_KEYS["stable"]]:
+        table = dataset_rows(root, key).set_index("sample_id")
+        if not set(pred["sample_id"]) <= set(table.index):
+            log.warning("%s: force rules left out: predictions.csv names samples %s has not", where, root)
+            return None
+        if not (table.loc[pred["sample_id"], "label"].to_numpy() == pred["label"].to_numpy()).all():
+            why.append(f"{key}: its values differ from predictions.csv's labels")
+            continue
+        train = _training_rows(run, table, pred)
+        counts = {o: (int((g == 0).sum()), int((g == 1).sum())) for o, g in train["label"].groupby(train["object_id"])}
+        if counts != check_counts(run["train_counts"], f"{where}: train_counts"):
+            why.append(f"{key}: the training rows rebuilt from it do not give its train_counts")
+            continue
+        run["_fold_rows"] = (table, train)
+        return run["_fold_rows"]
+    log.warning("%s: force rules left out: no label of %s fits the run (%s)", where, root, "; ".join(why))
+    return None
+
+
+def _training_rows(run: dict, table: pd.DataFrame, pred: pd.DataFrame) -> pd.DataFrame:
+    """The rows the run trained on (training + validation): its ``train_sample_ids``, else its budget less its
+    test rows (the budget is drawn stratified by the label ``table`` holds, as the trainer draws it)."""
+    if "train_sample_ids" in run:
+        return table.loc[run["train_sample_ids"]].reset_index()
+    known = table[table["split"] == "known"].reset_index()
+    n = int(run["n_samples"])
+    budget = known.iloc[budget_indices(known["object_id"], known["label"].astype(int),
+                                       n if n < len(known) else None, int(run.get("split_seed") or 0))]
+    return budget[~budget["sample_id"].isin(set(pred.loc[pred["split"] == "known", "sample_id"]))]
+
+
+def uses_force(run: dict) -> bool:
+    """Whether the run's model reads a force (the `force` or `hold` modality)."""
+    mods = run.get("modalities") or [run["modality"]]
+    return any(m in (keys.FORCE_MODALITY, keys.HOLD_MODALITY) or m.endswith(("_force", "_hold")) for m in mods)
+
+
 def user_masses(object_ids, runs: list[dict]) -> dict[str, float]:
     """{object_id: kg} of the user objects (``objects.user``) among ``object_ids``, from the ``objects.custom``
     entries of the collection config of the datasets the runs trained on (metrics.json ``dataset``): an entry's
@@ -210,11 +352,22 @@ def evaluations(at: list[dict], split: str) -> pd.DataFrame | None:
         ids = {o for p in preds for o in p["object_id"]} | {o for r in at for o in r["train_counts"]}
         mass = object_masses(ids, at)
     frames = []
+    folds = [fold_rows(r) for r in at] if with_counts and mass is not None else [None]
     for r, p in zip(at, preds, strict=True):
         rows = p[p["split"] == split].assign(run=r["_path"], fold=r["fold"])
-        frames.append(rule_correctness(rows, r.get("train_counts") if with_counts else None, mass,
-                                       where=f"{r['_path']}: train_counts"))
-    return pd.concat(frames, ignore_index=True)
+        rows = rule_correctness(rows, r.get("train_counts") if with_counts else None, mass,
+                                where=f"{r['_path']}: train_counts")
+        if all(f is not None for f in folds):  # every run's training rows at hand: the force rules too
+            table, train = r["_fold_rows"]
+            test = table.loc[rows["sample_id"]].reset_index()
+            correct, fitted = force_rule_correctness(train, test, mass)
+            r.setdefault("_fitted", {})[split] = fitted
+            rows = rows.assign(**{f"correct_{k}": v for k, v in correct.items()})
+            if (test["force_bin"] >= 0).all():  # every row has a hold force
+                rows["force_bin"] = test["force_bin"].to_numpy()
+        frames.append(rows)
+    out = pd.concat(frames, ignore_index=True)
+    return out.drop(columns=[c for c in out.columns if c.startswith("correct_") and out[c].isna().any()])
 
 
 def _stats(at: list[dict], split: str) -> dict | None:
@@ -222,22 +375,36 @@ def _stats(at: list[dict], split: str) -> dict | None:
     return None if rows is None else summarize(rows, n_boot=N_BOOT, seed=BOOT_SEED)
 
 
-def _stat_columns(stats: dict | None, reference: str) -> dict:
-    """The object-level columns Tables I and III add to a modality set's row (NaN without predictions)."""
+def _stat_columns(stats: dict | None, reference: str, force: bool = False) -> dict:
+    """The object-level columns Tables I and III add to a modality set's row (NaN without predictions): the
+    interval, the difference to ``reference``, each force rule's accuracy, and the gain over the best non-learned
+    rule with the same information (``rival``: the best force rule for a set that reads a force, else
+    ``reference``) with its object-resampled interval."""
     nan = float("nan")
+    force_cols = {f"{r}_acc": nan for r in FORCE_RULES}
+    rival_cols = dict(rival="", rival_acc=nan, minus_rival=nan, minus_rival_lo=nan, minus_rival_hi=nan)
     if stats is None:
-        return dict(ci_lo=nan, ci_hi=nan, within_auroc=nan, within_pairs=0, n_distinct=nan, n_evaluations=nan,
+        return dict(ci_lo=nan, ci_hi=nan, within_auroc=nan, within_pairs=0, within_bin_auroc=nan, within_bin_cells=0,
+                    n_distinct=nan, n_evaluations=nan,
                     **{f"{reference}_acc": nan, f"minus_{reference}": nan, f"minus_{reference}_lo": nan,
-                       f"minus_{reference}_hi": nan})
+                       f"minus_{reference}_hi": nan}, **force_cols, **rival_cols)
     model = stats["rules"]["model"]
     minus = stats["minus"].get(reference, {"diff": nan, "ci": (nan, nan)})
     ref_acc = stats["rules"].get(reference, {"fold_mean": nan})["fold_mean"]
-    wa = stats["within_auroc"]
+    force_cols = {f"{r}_acc": stats["rules"][r]["fold_mean"] if r in stats["rules"] else nan for r in FORCE_RULES}
+    rival = best_rule(stats, FORCE_RULES if force else (reference,))
+    if rival is not None:
+        rival_cols = dict(rival=rival, rival_acc=stats["rules"][rival]["fold_mean"],
+                          minus_rival=stats["minus"][rival]["diff"], minus_rival_lo=stats["minus"][rival]["ci"][0],
+                          minus_rival_hi=stats["minus"][rival]["ci"][1])
+    wa, wb = stats["within_auroc"], stats.get("within_bin_auroc") or {"mean": None, "cells": 0}
     return dict(ci_lo=model["ci"][0], ci_hi=model["ci"][1],
                 within_auroc=nan if wa["mean"] is None else wa["mean"], within_pairs=wa["pairs"],
+                within_bin_auroc=nan if wb["mean"] is None else wb["mean"], within_bin_cells=wb["cells"],
                 n_distinct=stats["n_samples"], n_evaluations=stats["n_evaluations"],
                 **{f"{reference}_acc": ref_acc, f"minus_{reference}": minus["diff"],
-                   f"minus_{reference}_lo": minus["ci"][0], f"minus_{reference}_hi": minus["ci"][1]})
+                   f"minus_{reference}_lo": minus["ci"][0], f"minus_{reference}_hi": minus["ci"][1]},
+                **force_cols, **rival_cols)
 
 
 def table1(runs: list[dict]) -> pd.DataFrame:
@@ -253,36 +420,43 @@ def table1(runs: list[dict]) -> pd.DataFrame:
         paper = PAPER_TABLE1.get(mod, (float("nan"), float("nan")))
         rows.append(dict(modality=mod, label=PAPER_LABELS.get(mod, mod), n_samples=n_max, folds=len(at),
                          acc_mean=acc[0], acc_std=acc[1], balanced_acc_mean=bacc[0], auroc_mean=auroc[0],
-                         **_stat_columns(_stats(at, "known"), "object_majority"),
+                         **_stat_columns(_stats(at, "known"), "object_majority", uses_force(at[0])),
                          paper_acc_mean=paper[0] / 100, paper_acc_std=paper[1] / 100))
     return pd.DataFrame(rows).sort_values("acc_mean", ascending=False, ignore_index=True)
 
 
+def _fits(fits: dict) -> str:
+    """One line of what a rule fitted on each fold ({fold: description}): once when every fold fitted the same."""
+    if len(set(fits.values())) == 1:
+        return f"every fold: {next(iter(fits.values()))}"
+    return "; ".join(f"fold {f}: {d}" for f, d in sorted(fits.items()))
+
+
 def baselines_table(runs: list[dict], modality: str, split: str) -> pd.DataFrame:
     """The baselines on the rows ``modality``'s runs were evaluated on (every set at one N and split seed has the
-    same folds, so the same baselines): accuracy mean ± std over folds, object-bootstrap interval, and per fold
-    the mass rule it fitted."""
+    same folds, so the same baselines): accuracy mean ± std over folds, object-bootstrap interval, what each rule
+    knows of a row (``uses``) and per fold what it fitted."""
     at = _at_largest_n(runs).get(modality, [])
     rows = evaluations(at, split) if at else None
-    cols = ["split", "rule", "label", "n_samples", "folds", "acc_mean", "acc_std", "ci_lo", "ci_hi", "fitted"]
+    cols = ["split", "rule", "label", "n_samples", "folds", "acc_mean", "acc_std", "ci_lo", "ci_hi", "fitted", "uses"]
     if rows is None:
         return pd.DataFrame(columns=cols)
     stats = summarize(rows, n_boot=N_BOOT, seed=BOOT_SEED)
-    rules = ("object_majority", "mass_rule") if split == "known" else ("always_majority", "mass_rule")
+    first = ("object_majority",) if split == "known" else ("always_majority",)
     out = []
-    for rule in rules:
+    for rule in (*first, "mass_rule", *FORCE_RULES):
         if rule not in stats["rules"]:
             continue
         v = stats["rules"][rule]
         fitted = ""
         if rule == "mass_rule":
             mass = object_masses({o for r in at for o in r["train_counts"]}, at)
-            fits = {r["fold"]: fit_mass_rule(r["train_counts"], mass).describe() for r in at}
-            fitted = (f"every fold: {next(iter(fits.values()))}" if len(set(fits.values())) == 1
-                      else "; ".join(f"fold {f}: {d}" for f, d in sorted(fits.items())))
+            fitted = _fits({r["fold"]: fit_mass_rule(r["train_counts"], mass).describe() for r in at})
+        elif rule in FORCE_RULES:
+            fitted = _fits({r["fold"]: r["_fitted"][split][rule] for r in at})
         out.append(dict(split=split, rule=rule, label=BASELINE_LABELS[rule], n_samples=at[0]["n_samples"],
                         folds=len(at), acc_mean=v["fold_mean"], acc_std=v["fold_std"], ci_lo=v["ci"][0],
-                        ci_hi=v["ci"][1], fitted=fitted))
+                        ci_hi=v["ci"][1], fitted=fitted, uses=(USES if split == "known" else USES_UNSEEN)[rule]))
     return pd.DataFrame(out, columns=cols)
 
 
@@ -302,7 +476,7 @@ def table2(runs: list[dict], t1: pd.DataFrame, top: int = 3) -> pd.DataFrame:
         by_obj = rows.groupby("object_id")
         cols["test samples"] = by_obj["sample_id"].nunique().to_dict()
         cols["success share"] = by_obj["label"].mean().to_dict()
-        for rule in ("object_majority", "mass_rule"):
+        for rule in ("object_majority", "mass_rule", *FORCE_RULES):
             if f"correct_{rule}" in rows.columns:  # mean over folds, like the sets' columns
                 per_fold = rows.groupby(["object_id", "run"])[f"correct_{rule}"].mean()
                 cols[BASELINE_LABELS[rule]] = per_fold.groupby("object_id").mean().to_dict()
@@ -321,7 +495,7 @@ def table3(runs: list[dict]) -> pd.DataFrame:
         acc = _mean_std([r["unknown"]["acc"] for r in at])
         rows.append(dict(modality=mod, label=PAPER_LABELS.get(mod, mod), n_samples=n_max, acc_mean=acc[0],
                          acc_std=acc[1], n=sum(r["unknown"].get("n", 0) for r in at),
-                         **_stat_columns(_stats(at, "unknown"), "always_majority"),
+                         **_stat_columns(_stats(at, "unknown"), "always_majority", uses_force(at[0])),
                          paper_acc_mean=PAPER_TABLE3.get(mod, float("nan")) / 100))
     if not rows:
         return pd.DataFrame(columns=["modality", "label", "n_samples", "acc_mean", "acc_std", "n", "paper_acc_mean"])
@@ -377,7 +551,21 @@ BASELINES_NOTE = (
     "sample by sample. *Within-object AUROC*: mean over (fold, object) pairs whose test rows hold both classes of "
     "the AUROC of P(success) within that object (a rule that only knows the object scores 0.5); *pairs* counts "
     "them. *Test samples*: distinct samples (the folds' test sets are disjoint, so each is evaluated once). "
-    "\"–\": the runs have no predictions.csv or no `train_counts` (written before the baselines were added).\n")
+    "\"–\": the runs have no predictions.csv or no `train_counts` (written before the baselines were added).\n"
+    "\n*Force rules*, fitted per fold on exactly the rows the model trained on (its budget less its test rows, "
+    "checked against `train_counts`; they need the run's dataset on this machine) and scored on its test rows, on the "
+    "label the run trained on: *Coulomb rule* (success iff the weaker pad's force at the capture >= c x the "
+    "object's mass; one c), *per-object force threshold* (success iff the weaker pad's force >= the object's own "
+    "threshold; an object without training rows gets one threshold of all rows), *lever rule* (a per-object "
+    "logistic in ln(weaker pad's force) and the grasp's visible lever from the overhead depth image, one shared "
+    "lever coefficient; success iff P >= 0.5; left out where the dataset has no lever). What each rule knows is in "
+    "the baselines' *uses* column. *Best rule, same information*: for a set that reads a force (F or H), the best "
+    "of the three force rules on these test rows (chosen on them, so the learned set meets its strongest rival); "
+    "otherwise the per-object majority (Table I) or always-majority (Table III); *− it*: the learned set's gain, "
+    "paired sample by sample, interval resampling whole objects. *Within-(object, force-bin) AUROC*: mean over "
+    "(fold, object, force bin) cells holding both classes, the bins of the commanded hold force in multiples of "
+    "the force a centred grasp needs (or the object's quartiles where the dataset lacks it): how well the set ranks "
+    "grasps held at nearly one force.\n")
 
 
 def fmt_ci(lo, hi, sep: str = "–") -> str:
@@ -395,9 +583,21 @@ def fmt_pp(diff, lo=None, hi=None) -> str:
     return f"{100 * diff:+.1f}" + ("" if missing(lo) or missing(hi) else f" [{100 * lo:+.1f}, {100 * hi:+.1f}]")
 
 
-def _within(r) -> str:
-    v = r.get("within_auroc")
-    return "–" if v is None or math.isnan(v) else f"{v:.2f} ({int(r['within_pairs'])})"
+def _within(r, prefix: str = "within") -> str:
+    v = r.get(f"{prefix}_auroc")
+    count = r.get(f"{prefix}_pairs", r.get(f"{prefix}_cells"))
+    return "–" if missing(v) else f"{v:.2f} ({int(count)})"
+
+
+def _rival_cells() -> dict[str, callable]:
+    """The columns of the force rules and of the gain over the best rule with the same information."""
+    return {"Coulomb": lambda r: fmt_pct(r.get("coulomb_acc")),
+            "force threshold": lambda r: fmt_pct(r.get("force_threshold_acc")),
+            "lever rule": lambda r: fmt_pct(r.get("lever_rule_acc")),
+            "best rule, same information": lambda r: (f"{BASELINE_LABELS[r['rival']]} {fmt_pct(r['rival_acc'])}"
+                                                      if r.get("rival") else "–"),
+            "− it (pp) [95 % CI]": lambda r: fmt_pp(r.get("minus_rival"), r.get("minus_rival_lo"),
+                                                    r.get("minus_rival_hi"))}
 
 
 def _count(v) -> str:
@@ -411,7 +611,8 @@ def _baselines_md(bl: pd.DataFrame, rows: str, best: str) -> str:
     table = _md_table(bl, {"baseline": lambda r: r["label"], "N": lambda r: str(r["n_samples"]),
                            "folds": lambda r: str(r["folds"]), "accuracy": lambda r: fmt_pct(r["acc_mean"], r["acc_std"]),
                            "95 % CI (objects)": lambda r: fmt_ci(r["ci_lo"], r["ci_hi"]),
-                           "fitted on each fold's training rows": lambda r: r["fitted"] or "–"})
+                           "fitted on each fold's training rows": lambda r: r["fitted"] or "–",
+                           "uses": lambda r: r["uses"]})
     return f"\nBaselines on the {rows} of {best}'s folds:\n\n{table}"
 
 
@@ -448,6 +649,8 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                              r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
                          "within-object AUROC (pairs)": lambda r: _within(r),
                          "test samples": lambda r: _count(r["n_distinct"]),
+                         **_rival_cells(),
+                         "within-(object, force-bin) AUROC (cells)": lambda r: _within(r, "within_bin"),
                          "balanced acc": lambda r: fmt_pct(r["balanced_acc_mean"]), "AUROC": lambda r: fmt_pct(r["auroc_mean"]),
                          "paper's": lambda r: fmt_pct(r["paper_acc_mean"], r["paper_acc_std"])}),
           _baselines_md(bl_known, "test rows", t1["label"][0] if len(t1) else ""),
@@ -470,6 +673,7 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
                                  "within-object AUROC (pairs)": lambda r: _within(r),
                                  "distinct samples": lambda r: _count(r.get("n_distinct")),
                                  "model evaluations": lambda r: str(r["n"]),
+                                 **_rival_cells(),
                                  "paper's (avg)": lambda r: fmt_pct(r["paper_acc_mean"])}))
         md.append(_baselines_md(bl_unknown, "unknown-object samples", t3["label"][0]))
         md.append("\n*Model evaluations*: every fold's model sees every unknown sample, so the samples are counted "

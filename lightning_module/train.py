@@ -204,14 +204,15 @@ def train(cfg: DictConfig) -> dict:
         u, u_conf, u_objects = evaluate(unk_pred)
         unknown = {**u, "per_object": u_objects, "confusion": u_conf}
         preds.append(unk_pred)
+    fit_rows = pd.concat([dm.train_set.index] + ([dm.val_set.index] if dm.val_set else []))
     metrics = {
         "modality": cfg.modality.name, "modalities": module.modalities, "touch_source": dm.touch_source,
         "n_samples": len(dm.train_set) + len(dm.test_set) + len(dm.val_set or ()), "fold": dm.fold,
         "n_folds": dm.n_folds, "seed": int(cfg.seed), "split_seed": dm.split_seed,
         "image_size": module.hparams.image_size, "epochs": epochs, "n_train": len(dm.train_set),
-        "n_val": len(dm.val_set or ()), "checkpoint_select": select, "best_epoch": best_epoch,
+        "n_val": len(dm.val_set or ()), "checkpoint_select": select, "best_epoch": best_epoch, "label": dm.label,
         # the baselines learn from every non-test row (training + validation)
-        "train_counts": train_counts(pd.concat([dm.train_set.index] + ([dm.val_set.index] if dm.val_set else []))),
+        "train_counts": train_counts(fit_rows), "train_sample_ids": [int(i) for i in fit_rows["sample_id"]],
         "val": val, "test": test, "per_object": test_objects, "unknown": unknown, "confusion": confusion,
         **({"held_out_selection": held_out} if held_out is not None else {}),
         "checkpoint": str(ckpt_path), "dataset": str(dm.root), "wall_s": round(time.time() - t0, 1),

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from lightning_module import baselines as bl
 from lightning_module.studies import grip_causes as gc
 
 
@@ -25,8 +26,8 @@ def test_force_per_mass_threshold_separates_a_coulomb_outcome():
     rng = np.random.default_rng(0)
     ratio = rng.uniform(1.0, 20.0, 500)  # N/kg
     label = (ratio >= 6.5).astype(int)  # two pads of mu = 0.75 hold when F / m >= g / (2 mu) = 6.54
-    c = gc.fit_threshold(ratio, label)
-    assert 6.5 <= c < 6.7  # the smallest training ratio that held
+    c, acc = bl.fit_threshold(ratio, label)  # the one fit the study and the report share
+    assert 6.5 <= c < 6.7 and acc == 1.0  # the smallest training ratio that held
     assert ((ratio >= c) == label).all()
 
 
@@ -63,3 +64,51 @@ def test_help_says_what_the_study_answers(capsys):
     with pytest.raises(SystemExit) as exit_:
         gc.main(["--help"])
     assert exit_.value.code == 0 and "physical causes decide a grasp" in " ".join(capsys.readouterr().out.split())
+
+
+def test_force_bins_leave_the_lever_to_decide_and_count_the_objects_it_decides():
+    # 14 objects, each held at 1-4x the force a centred grasp needs; a grasp holds where F > need x (1 + lever / 1 cm):
+    # within a bin of F / need the lever decides, the print area (noise) does not, and every object has a mixed bin
+    rng = np.random.default_rng(3)
+    n, objs = 1400, [f"o{i:02d}" for i in range(14)]
+    objects = np.array([objs[i % 14] for i in range(n)])
+    need = np.array([0.5 + 0.3 * objs.index(o) for o in objects])
+    hold = need * rng.uniform(1.0, 4.0, n)
+    lever = rng.uniform(0.0, 20.0, n)  # mm
+    label = (hold > need * (1 + lever / 10.0)).astype(int)
+    f = {"object_id": objects, "label": label, "hold_force": hold, "pad_force": hold, "need_force": need,
+         "lever_arm": lever, "print_area": rng.uniform(20, 200, n), "area_beyond_force": rng.normal(0, 1, n)}
+    lines = gc.bin_rows(f)
+    assert "**14 of 14**" in lines[1] and "multiples of the force a centred grasp needs" in lines[1]
+    auc = {r.split("|")[1].strip(): float(r.split("|")[5]) for r in lines if r.startswith("| ") and "AUROC" not in r}
+    assert auc["lever arm of the centre of mass (mm)"] < 0.2  # more lever: more drops
+    assert 0.4 < auc["left print area (mm²)"] < 0.6
+    # without a need force the bins are the object's quartiles: the same count
+    del f["need_force"]
+    assert "quartiles" in gc.bin_rows(f)[1] and "**14 of 14**" in gc.bin_rows(f)[1]
+    # where force alone decides at a bin edge (3x the need), no bin holds both outcomes; inside a bin (2.5x) every
+    # object's 2-3x bin does
+    f["need_force"] = need
+    f["label"] = (hold > 3.0 * need).astype(int)
+    assert "**0 of 14**" in gc.bin_rows(f)[1]
+    f["label"] = (hold > 2.5 * need).astype(int)
+    assert "**14 of 14**" in gc.bin_rows(f)[1]
+
+
+def test_the_study_reads_the_pose_stable_label_and_names_a_dataset_without_it(tmp_path):
+    import h5py
+
+    from lightning_module.fake_data import make_fake_dataset
+
+    root = make_fake_dataset(tmp_path / "d", n_samples=24, n_unknown=0, side_size=(8, 8), tactile_size=(8, 8))
+    with pytest.raises(SystemExit, match="no 'label_stable'.*label=stable"):
+        gc.sample_features(root, "known", "stable")
+    stable = {}
+    for shard in sorted((root / "shards").glob("*.h5")):
+        with h5py.File(shard, "a") as f:  # the pose-stable label: the lift label of the first half of the rows only
+            s = f["label"][:] * (np.arange(len(f["label"])) < len(f["label"]) // 2)
+            f.create_dataset(gc.LABEL_KEYS["stable"], data=s.astype(np.uint8))
+            stable[shard.name] = s
+    lift, pose = gc.sample_features(root, "known"), gc.sample_features(root, "known", "stable")
+    want = np.concatenate([stable[k] for k in sorted(stable)])  # one shard here: index order is its row order
+    assert pose["label"].tolist() == want.tolist() and pose["label"].sum() < lift["label"].sum()

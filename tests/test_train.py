@@ -29,10 +29,11 @@ MODALITY_SETS = {
     "vision_depth_touch_both": ["depth", "touch_left", "touch_right", "vision"],
     "touch_left_force": ["force", "touch_left"],
     "vision_force": ["force", "vision"],
+    "vision_touch_left_force": ["force", "touch_left", "vision"],
     "vision_hold": ["hold", "vision"],
 }
 # what the grip study's friction law needs, and its commanded-force variant, run beside the ablation
-NOT_IN_THE_ABLATION = {"vision_force", "vision_hold"}
+NOT_IN_THE_ABLATION = {"vision_force", "vision_touch_left_force", "vision_hold"}
 
 
 @pytest.fixture(scope="module")

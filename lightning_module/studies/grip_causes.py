@@ -15,13 +15,20 @@ For every sample of a recorded dataset it computes, from what the dataset alread
                the residual of log(print area) after a per-object line in log(weaker pad force): under the pressure
                gel a larger force also prints a larger area, so this is the contact's shape (edge vs face) at a
                given force
-and reports each one's AUROC for the lift outcome among the samples of one object (0.5 = no information; a value
-below 0.5 means more of it predicts failure), averaged over the objects whose samples hold both classes, with a
+and reports each one's AUROC for the outcome (the lift label, or the pose-stable one) among the samples of one
+object (0.5 = no information; a value below 0.5 means more of it predicts failure), averaged over the objects whose samples hold both classes, with a
 95 % interval that resamples whole objects. Nothing is scripted: the outcomes are PhysX's. With the visible lever
 it also compares the per-object force rule (`baselines.ObjectForceRule`) with and without its lever term on the
 trainer's folds: within-object AUROC and log loss of the test rows.
 
+Within one object the commanded force may still decide everything; so the same AUROCs are also taken within
+(object, force bin) cells: the rows of one object whose hold force lies in one bin (multiples of the force a centred
+grasp needs, `keys.NEED_FORCE`, where the dataset has it; else the object's quartiles; `baselines.force_bins`), with
+the objects that have a bin holding both outcomes (20-80 % success) counted: where the force leaves the outcome
+open, something else must decide. ``--label stable`` studies the pose-stable label instead of the lift label.
+
 Usage: python -m lightning_module.studies.grip_causes DATASET [--out FILE.md] [--split known|unknown|all]
+       [--label lift|stable]
 """
 
 from __future__ import annotations
@@ -33,7 +40,17 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from lightning_module.baselines import auroc, predict_object_majority, within_object_aurocs
+from lightning_module.baselines import (
+    NEED_MULTIPLES,
+    auroc,
+    fit_coulomb_rule,
+    fit_object_threshold_rule,
+    force_bins,
+    mixed_bins,
+    predict_object_majority,
+    within_bin_aurocs,
+    within_object_aurocs,
+)
 from lightning_module.folds import fold_splits
 from maniskill_tactile import keys
 from maniskill_tactile.dataset.index import read_index
@@ -69,7 +86,25 @@ def lever_arm(grasp: np.ndarray, pose: np.ndarray, com_local: np.ndarray) -> flo
     return float(abs(d[0] * closing[1] - d[1] * closing[0]))
 
 
-def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
+LABEL_KEYS = keys.LABEL_KEYS
+NEED_KEY = keys.NEED_FORCE
+
+
+def _optional(reader: ShardReader, row, key: str) -> bool:
+    """Whether the shards hold ``key`` (older datasets lack the newer columns)."""
+    try:
+        reader.read(row["shard"], int(row["row"]), [key])
+        return True
+    except KeyError:
+        return False
+
+
+def sample_features(root: Path, split: str, label: str = "lift") -> dict[str, np.ndarray]:
+    """Per sample: the quantities of `MEASURED` (+ ``visible_lever`` and ``need_force`` where the shards hold
+    them), ``label`` (the lift label, or with ``label="stable"`` the pose-stable one) and ``object_id``."""
+    if label not in LABEL_KEYS:
+        raise ValueError(f"label={label!r}: expected one of {sorted(LABEL_KEYS)}")
+    label_key = LABEL_KEYS[label]
     index = read_index(root)
     if split != "all":
         index = index[index["split"] == split]
@@ -82,17 +117,20 @@ def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
     com_cache: dict[tuple, np.ndarray] = {}
     out = {k: [] for k in (*MEASURED, "label", "object_id")}
     first = index.iloc[0]
-    try:
-        reader.read(first["shard"], int(first["row"]), [keys.GRASP_LEVER])
-        out["visible_lever"] = []  # collected by code that records it
-        names += (keys.GRASP_LEVER,)
-    except KeyError:
-        pass
+    optional = [(name, key) for name, key in (("visible_lever", keys.GRASP_LEVER), ("need_force", NEED_KEY))
+                if _optional(reader, first, key)]  # collected by code that records them
+    from_shard = label_key not in index.columns
+    if from_shard and not _optional(reader, first, label_key):
+        raise SystemExit(f"{root}: no {label_key!r} in the shards or index.csv (label={label}): collected before the "
+                         "pose-stable label existed?")
+    names += tuple(key for _, key in optional) + ((label_key,) if from_shard else ())
+    for name, _ in optional:
+        out[name] = []
     try:
         for row in tqdm(index.itertuples(), total=len(index), desc="samples", unit="smp"):
-            grasp, pose, hold, pad, deform, source, *lever = reader.read(row.shard, int(row.row), names)
-            if lever:
-                out["visible_lever"].append(float(lever[0]) * 1000)
+            grasp, pose, hold, pad, deform, source, *extra = reader.read(row.shard, int(row.row), names)
+            for (name, _), v in zip(optional, extra, strict=False):
+                out[name].append(float(v) * (1000 if name == "visible_lever" else 1))
             source = source.decode() if isinstance(source, bytes) else str(source)
             key = (row.object_id, float(row.scale), source)
             if key not in com_cache:
@@ -102,7 +140,7 @@ def sample_features(root: Path, split: str) -> dict[str, np.ndarray]:
             out["pad_force"].append(float(np.min(pad)))
             out["lever_arm"].append(lever_arm(grasp, pose, com_cache[key]) * 1000)
             out["print_area"].append(float((deform > cfg.deform_threshold).sum()) * (px * 1000) ** 2)
-            out["label"].append(int(row.label))
+            out["label"].append(int(extra[-1]) if from_shard else int(getattr(row, label_key)))
             out["object_id"].append(row.object_id)
     finally:
         reader.close()
@@ -143,14 +181,6 @@ def lever_rule_rows(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
             *rows]
 
 
-def fit_threshold(x: np.ndarray, label: np.ndarray) -> float:
-    """The threshold c of "success iff x >= c" with the best training accuracy (x: e.g. the weaker pad's force per
-    kg of the object, c in N/kg)."""
-    cands = np.unique(x)
-    acc = [((x >= c) == label).mean() for c in cands]
-    return float(cands[int(np.argmax(acc))])
-
-
 def physics_rule(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
     """Coulomb's law as a one-parameter baseline on the trainer's folds: two pads of friction mu hold an object of
     mass m when 2 mu F >= m g, i.e. F / m >= c; c is fitted on each fold's training rows. Beside it the report's
@@ -162,13 +192,11 @@ def physics_rule(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
     correct, majority, tested, cs = np.zeros(len(ratio)), np.zeros(len(ratio)), np.zeros(len(ratio), dtype=bool), []
     per_object = np.zeros(len(ratio))
     for train, test in fold_splits(objects, label, n_folds=n_folds):
-        c = fit_threshold(ratio[train], label[train])
-        cs.append(c)
-        correct[test] = (ratio[test] >= c) == label[test]
-        for o in set(objects[test]):
-            tr, te = train[objects[train] == o], test[objects[test] == o]
-            t = fit_threshold(f["pad_force"][tr], label[tr])
-            per_object[te] = (f["pad_force"][te] >= t) == label[te]
+        rule = fit_coulomb_rule(f["pad_force"][train], mass[train], label[train])  # the report's Coulomb rule
+        cs.append(rule.c)
+        correct[test] = rule.predict(f["pad_force"][test], mass[test]) == label[test]
+        threshold = fit_object_threshold_rule(objects[train], f["pad_force"][train], label[train])
+        per_object[test] = threshold.predict(objects[test], f["pad_force"][test]) == label[test]
         tr_obj, tr_label = objects[train], label[train]
         counts = {o: (int((tr_label[tr_obj == o] == 0).sum()), int(tr_label[tr_obj == o].sum())) for o in set(tr_obj)}
         majority[test] = predict_object_majority(counts, objects[test]) == label[test]
@@ -186,11 +214,42 @@ def physics_rule(f: dict[str, np.ndarray], n_folds: int = 3) -> list[str]:
             "objects:", "", "| rule | test acc % | 95 % interval |", "|---|---|---|", *rows]
 
 
-def report(f: dict[str, np.ndarray], root: Path, split: str) -> str:
+def bin_rows(f: dict[str, np.ndarray], low: float = 0.2, high: float = 0.8, min_rows: int = 5) -> list[str]:
+    """Within-(object, force-bin) AUROCs of each quantity but the commanded force, and the objects with a bin that
+    holds both outcomes (success share in [low, high], >= ``min_rows`` rows): with the object and the force held
+    nearly fixed, what is left to decide the grasp, and which sensor sees it."""
+    need = f.get("need_force")
+    usable = need is not None and np.isfinite(need).all() and (need > 0).all()
+    bins = force_bins(f["object_id"], f["hold_force"], need if usable else None)
+    if usable:
+        edges = ", ".join(f"{m:g}" for m in NEED_MULTIPLES)
+        how = f"the hold force in multiples of the force a centred grasp needs (`{NEED_KEY}`; edges {edges} x)"
+    else:
+        how = "the object's quartiles of the hold force (the dataset has no need force)"
+    mixed = mixed_bins(f["label"], f["object_id"], bins, low, high, min_rows)
+    objects = sorted(set(f["object_id"]))
+    lines = ["", f"Within (object, force bin): bins of {how}. Objects with both outcomes inside one bin "
+             f"({100 * low:.0f}-{100 * high:.0f} % success, >= {min_rows} rows): **{len(mixed)} of {len(objects)}**"
+             + (f" ({', '.join(mixed)})" if mixed else "") + ". AUROC of each quantity within a cell, mean over the "
+             "cells with both classes, 95 % interval resampling whole objects:", "",
+             "| quantity | seen by | cells | objects | mean AUROC | 95 % interval |", "|---|---|---|---|---|---|"]
+    features = [k for k in (*FEATURES, "visible_lever") if k in f and k != "hold_force"]
+    for feat in features:
+        cells = within_bin_aurocs(f[feat], f["label"], f["object_id"], bins)
+        per_obj: dict[str, list[float]] = {}
+        for (o, _), a in cells.items():
+            per_obj.setdefault(o, []).append(a)
+        mean, lo, hi = object_bootstrap(per_obj)
+        lines.append(f"| {NAMES[feat]} ({UNITS[feat]}) | {SEES[feat]} | {len(cells)} | {len(per_obj)} | {mean:.2f} | "
+                     f"[{lo:.2f}, {hi:.2f}] |")
+    return lines
+
+
+def report(f: dict[str, np.ndarray], root: Path, split: str, label: str = "lift") -> str:
     objects = sorted(set(f["object_id"]))
     lines = [f"# What decides a grasp within an object: {root} ({split}, {len(f['label'])} samples, "
-             f"{len(objects)} objects)", "",
-             "Within-object AUROC of each quantity for the lift outcome (0.5 = no information; < 0.5: more of it "
+             f"{len(objects)} objects{', pose-stable label' if label == 'stable' else ''})", "",
+             "Within-object AUROC of each quantity for the outcome (0.5 = no information; < 0.5: more of it "
              "predicts a drop); mean over objects with both classes, 95 % interval resampling whole objects.", "",
              "| quantity | seen by | objects | mean AUROC | 95 % interval | median (all samples) |",
              "|---|---|---|---|---|---|"]
@@ -216,7 +275,7 @@ def report(f: dict[str, np.ndarray], root: Path, split: str) -> str:
         lines.append(f"| {obj} | {get_spec(obj).mass_kg:.3f} | {int(m.sum())} | {f['label'][m].mean() * 100:.0f} % | "
                      + " | ".join(cells) + f" | {np.median(f['lever_arm'][m]):.1f} | {np.median(f['print_area'][m]):.1f} |")
     # success by within-object tertile of the lever arm: the torque effect with the object held fixed
-    lines += ["", "Lift success by the lever arm's tertile within each object (pooled over objects):", "",
+    lines += ["", "Success by the lever arm's tertile within each object (pooled over objects):", "",
               "| tertile | samples | success |", "|---|---|---|"]
     tert = np.full(len(f["label"]), -1)
     for obj in objects:
@@ -226,6 +285,7 @@ def report(f: dict[str, np.ndarray], root: Path, split: str) -> str:
     for t, name in enumerate(("smallest third", "middle third", "largest third")):
         sel = tert == t
         lines.append(f"| {name} | {int(sel.sum())} | {f['label'][sel].mean() * 100:.1f} % |")
+    lines += bin_rows(f)
     lines += physics_rule(f)
     if "visible_lever" in f:
         lines += lever_rule_rows(f)
@@ -239,8 +299,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="also write the tables here (markdown)")
     ap.add_argument("--split", choices=("known", "unknown", "all"), default="all",
                     help="the samples of the known objects, of the unknown ones, or all (default)")
+    ap.add_argument("--label", choices=sorted(LABEL_KEYS), default="lift",
+                    help="the outcome studied: the lift label (default, the paper's) or the pose-stable one")
     args = ap.parse_args(argv)
-    text = report(sample_features(args.dataset, args.split), args.dataset, args.split)
+    text = report(sample_features(args.dataset, args.split, args.label), args.dataset, args.split, args.label)
     print(text)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

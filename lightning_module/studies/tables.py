@@ -4,7 +4,7 @@
     python -m lightning_module.studies.tables docs/results/grasp-selection
 
 The folder's name picks the study: ``grip-study`` (Table I, Table III, accuracy vs N and the regularised recipe, from
-its CSVs), ``grasp-selection`` (every arm on the same scenes, the force table's two tests and the headroom ceiling,
+its CSVs), ``stability-study`` (Table I: each set beside the best rule with the same information), ``grasp-selection`` (every arm on the same scenes, the force table's two tests and the headroom ceiling,
 recomputed from the runs' ``runs/*.json.gz`` by the studies that made them), ``demo`` and ``real-scans`` (their summary CSVs). Each table is printed as it stands on the study's
 ``README.md``; ``tests/test_study_tables.py`` checks that it does, so a page cannot drift from its artefacts.
 """
@@ -85,6 +85,29 @@ def grip_study(folder: Path) -> dict[str, str]:
     regularised = md_table(["set (N = 990)", "known [95 % CI, objects]", "− per-object majority (55.1)",
                             "within-object AUROC", "unknown", "− always-majority (50.4)"], rows)
     return {"Table I": table1, "Table III": table3, "accuracy vs N": vs_n, "regularised recipe": regularised}
+
+
+# ---- stability study -------------------------------------------------------------------------------------------
+
+STABILITY_RULES = {"object_majority": "per-object majority", "coulomb": "Coulomb rule (weaker pad ≥ c × mass)",
+                   "force_threshold": "per-object force threshold",
+                   "lever_rule": "lever rule (object + force + visible lever)"}
+
+
+def stability_study(folder: Path) -> dict[str, str]:
+    """Table I of the stability study: each learned set beside the best rule with the same information, then the
+    rules (``table1.csv`` and ``baselines.csv`` as the report wrote them)."""
+    t1, bl = _csv(folder, "table1.csv"), _csv(folder, "baselines.csv")
+    known = bl[(bl["split"] == "known") & bl["rule"].isin(STABILITY_RULES)].set_index("rule")
+    rows = [[r["label"], fmt_pct(r["acc_mean"], r["acc_std"]), fmt_ci(r["ci_lo"], r["ci_hi"]),
+             f"{STABILITY_RULES[r['rival']].split(' (')[0]} {fmt_pct(r['rival_acc'])}",
+             fmt_pp(r["minus_rival"], r["minus_rival_lo"], r["minus_rival_hi"]), _auroc(r["within_bin_auroc"])]
+            for _, r in t1.iterrows()]
+    rows += [[f"*{label}*", fmt_pct(known.at[rule, "acc_mean"], known.at[rule, "acc_std"]),
+              fmt_ci(known.at[rule, "ci_lo"], known.at[rule, "ci_hi"]), "", "", ""]
+             for rule, label in STABILITY_RULES.items()]
+    return {"Table I": md_table(["set", "ours", "95 % CI (objects)", "best rule, same information",
+                                 "− it (pp) [95 % CI]", "within-(object, force-bin) AUROC"], rows)}
 
 
 # ---- grasp selection -------------------------------------------------------------------------------------------
@@ -183,7 +206,8 @@ def real_scans(folder: Path) -> dict[str, str]:
     return {"check": md_table(["scan", "kept", "no_tactile_signal", "rejections"], rows)}
 
 
-STUDIES = {"grip-study": grip_study, "grasp-selection": grasp_selection, "demo": demo, "real-scans": real_scans}
+STUDIES = {"grip-study": grip_study, "stability-study": stability_study, "grasp-selection": grasp_selection, "demo": demo,
+           "real-scans": real_scans}
 
 
 def tables(folder: Path) -> dict[str, str]:
