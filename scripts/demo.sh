@@ -4,7 +4,7 @@
 #   modality sets + T(L)+F with 3-fold CV (64 px) -> report
 #   -> grasp selection by the best predictor vs. the planner's first choice.
 # Usage: scripts/demo.sh [--smoke] [--out DIR]
-#   default  22 min measured on this 2-core CPU ("[demo] done in 1321 s": 24 objects, 20 valid attempts each, 10 sets x 3
+#   default  24 min measured on this 2-core CPU ("[demo] done in 1429 s" at 0.4.0: 24 objects, 20 valid attempts each, 10 sets x 3
 #            folds, 2 selection runs of 3 episodes per object)
 #   --smoke  a few minutes (3 objects, 2 modality sets x 3 folds, 1 epoch): what CI runs
 # Re-running resumes the collection (nothing is re-simulated) and re-trains.
