@@ -57,8 +57,8 @@ LABEL_STABLE = "label_stable"  # [N] uint8, 1 = LABEL and rotation < stable_max_
 # [N] float32 newtons: what a centred two-pad friction grasp needs on each pad, m g / (2 mu) (mu: the pad-object
 # static friction PhysX combines, `episode.need_force`); shards written before it existed lack it
 NEED_FORCE = "need_force"
-LABELS = ("lift", "stable")  # what a training run may take as its label: LABEL or LABEL_STABLE
-LABEL_KEYS = {"lift": LABEL, "stable": LABEL_STABLE}
+LABEL_KEYS = {"lift": LABEL, "stable": LABEL_STABLE}  # what a training run may take as its label, and its dataset key
+LABELS = tuple(LABEL_KEYS)
 IMAGE_KEYS = (
     SIDE_RGB,
     SIDE_DEPTH,

@@ -805,7 +805,7 @@ def _reject_reasons(cfg: EpisodeConfig, data: dict, unstable, disturbed, close_r
 
 
 def _or_nan(x: torch.Tensor | None, n: int) -> np.ndarray:
-    """[n] float32: x, or NaN where the grasp has no such value (no footprint)."""
+    """[n] float32: x, or NaN where there is no such value (None: no planning image, no footprint, no friction)."""
     return np.full(n, np.nan, dtype=np.float32) if x is None else x.detach().cpu().numpy().astype(np.float32)
 
 
@@ -825,8 +825,7 @@ def _sample(base, seeds, data, grasp: Grasp, width, obj_pose, label, hold_force)
         keys.HOLD_FORCE: np_(hold_force).astype(np.float32),
         keys.GRIPPER_WIDTH: np_(width).astype(np.float32),
         keys.GRASP: np_(grasp.as_array()).astype(np.float32),
-        keys.GRASP_LEVER: (np_(lever).astype(np.float32) if (lever := grasp.lever()) is not None
-                           else np.full(len(seeds), np.nan, dtype=np.float32)),
+        keys.GRASP_LEVER: _or_nan(grasp.lever(), len(seeds)),
         keys.GRASP_ALONG: _or_nan(grasp.along_offset(), len(seeds)),
         keys.GRASP_HALF_LENGTH: _or_nan(grasp.half_length(), len(seeds)),
         keys.GRASP_SPREAD: (np_(grasp.spread).astype(np.int8) if grasp.spread is not None
@@ -837,6 +836,6 @@ def _sample(base, seeds, data, grasp: Grasp, width, obj_pose, label, hold_force)
         keys.SCALE: np.array(base.sub_scales, dtype=np.float32),
         keys.SEED: np.array(seeds, dtype=np.int64),
         keys.LABEL: np_(label).astype(np.uint8),
-        keys.NEED_FORCE: (np_(need_force(base.object_masses, base.grip_friction)).astype(np.float32)
-                          if hasattr(base, "grip_friction") else np.full(len(seeds), np.nan, dtype=np.float32)),
+        keys.NEED_FORCE: _or_nan(need_force(base.object_masses, base.grip_friction)
+                                 if hasattr(base, "grip_friction") else None, len(seeds)),
     }
