@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from lightning_module.baselines import cluster_bootstrap
+from lightning_module.baselines import cluster_bootstrap, rule_correctness
 
 
 def load_sweep(root: Path) -> dict[str, pd.DataFrame]:
@@ -44,16 +44,15 @@ def load_sweep(root: Path) -> dict[str, pd.DataFrame]:
 def gap(with_set: pd.DataFrame, without_set: pd.DataFrame, split: str, seed: int = 0) -> dict | None:
     """Paired accuracy of two sets on their shared test rows of ``split``; None where they share none."""
     key = ["fold", "sample_id"]
-    a = with_set[with_set["split"] == split]
-    b = without_set[without_set["split"] == split]
-    j = a.merge(b[key + ["prob", "label"]], on=key, suffixes=("", "_b"))
+    a = rule_correctness(with_set[with_set["split"] == split])
+    b = rule_correctness(without_set[without_set["split"] == split])
+    j = a.merge(b[key + ["correct_model", "label"]], on=key, suffixes=("", "_b"))
     if not len(j):
         return None
     if (j["label"] != j["label_b"]).any():
         raise ValueError("the two sets' predictions disagree on labels of the same (fold, sample_id): they were "
                          "trained on different labels or datasets")
-    ok_a = ((j["prob"] >= 0.5) == (j["label"] > 0.5)).to_numpy(float)
-    ok_b = ((j["prob_b"] >= 0.5) == (j["label"] > 0.5)).to_numpy(float)
+    ok_a, ok_b = j["correct_model"].to_numpy(float), j["correct_model_b"].to_numpy(float)
     lo, hi = cluster_bootstrap(ok_a - ok_b, j["object_id"].to_numpy(), seed=seed)
     return {"rows": len(j), "objects": j["object_id"].nunique(), "with": ok_a.mean(), "without": ok_b.mean(),
             "gap": (ok_a - ok_b).mean(), "lo": lo, "hi": hi}
