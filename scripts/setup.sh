@@ -28,6 +28,11 @@ VPY="$VENV/bin/python"
 want=$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$want" ] || ! "$VPY" -c "import maniskill_tactile, torch, sapien" 2>/dev/null; then
   say "installing the package and its dependencies (first time: ~2-5 min, ~7 GB)"
+  # torch's CUDA build alone is ~5.5 GB: say so up front rather than fail midway with pip's "[Errno 28]"
+  free_kb=$(df -Pk "$VENV" | awk 'NR==2 {print $4}')
+  if [ -n "$free_kb" ] && [ "$free_kb" -lt $((8 * 1024 * 1024)) ] && ! "$VPY" -c "import torch" 2>/dev/null; then
+    die "$(df -Ph "$VENV" | awk 'NR==2 {print $4}') free on the disk holding $VENV; the install needs ~8 GB (torch, torchvision, SAPIEN). Free space or set up on another disk (PYTHON=... and a clone there)"
+  fi
   "$VPY" -m pip install -q --upgrade pip wheel setuptools
   # torch/torchvision are pinned as a pair: on this project's build machines torch 2.14.1 and torchvision 0.29.1
   # install from local disk, and PyPI's torchvision fails to import beside the 2.13 CPU wheel
