@@ -43,6 +43,10 @@ def dataset_keys(modalities, touch_source: str = "rgb") -> dict[str, str]:
         keys.HOLD_MODALITY: keys.HOLD_FORCE,
         keys.TOUCH_LEFT: keys.TACTILE_LEFT_RGB if touch_source == "rgb" else keys.TACTILE_LEFT_DEFORMATION,
         keys.TOUCH_RIGHT: keys.TACTILE_RIGHT_RGB if touch_source == "rgb" else keys.TACTILE_RIGHT_DEFORMATION,
+        keys.PROBE_TOUCH_LEFT: keys.PROBE_TACTILE_LEFT_RGB if touch_source == "rgb"
+        else keys.PROBE_TACTILE_LEFT_DEFORMATION,
+        keys.PROBE_SHEAR_LEFT: keys.PROBE_TACTILE_LEFT_SHEAR,
+        keys.PROBE_FORCE_MODALITY: keys.PROBE_PAD_FORCE,
     }
     return {m: table[m] for m in check_modalities(modalities)}
 
@@ -81,9 +85,11 @@ def to_chw(arr: np.ndarray) -> torch.Tensor:
 
 def to_tensor(modality: str, arr: np.ndarray) -> torch.Tensor:
     """One sample's array as the model reads it: images via `to_chw`, vectors as [C] float32 (a scalar, the
-    commanded hold force, as [1])."""
+    commanded hold force, as [1]), fields of in-plane vectors (HWC float32) as [C,H,W]."""
     if modality in keys.VECTOR_MODALITIES:
         return torch.as_tensor(arr, dtype=torch.float32).reshape(-1)
+    if modality in keys.FIELD_MODALITIES:
+        return torch.as_tensor(arr, dtype=torch.float32).movedim(-1, -3).contiguous()
     return to_chw(arr)
 
 
@@ -239,8 +245,10 @@ class GraspDataModule(pl.LightningDataModule):
 
     @property
     def in_channels(self) -> dict[str, int]:
-        """Channels per modality (3 for RGB, 1 for depth / deformation, the vector's length for force and hold)."""
-        return {m: 3 if k.endswith("_rgb") else 2 if m == keys.FORCE_MODALITY else 1 for m, k in self.keys.items()}
+        """Channels per modality (3 for RGB, 1 for depth / deformation, 2 for a shear field, the vector's length for
+        force and hold)."""
+        two = (keys.FORCE_MODALITY, keys.PROBE_FORCE_MODALITY, *keys.FIELD_MODALITIES)
+        return {m: 3 if k.endswith("_rgb") else 2 if m in two else 1 for m, k in self.keys.items()}
 
     def _norm_stats(self) -> dict[str, dict[str, list[float]]]:
         """Per-channel mean/std of each modality over up to ``norm_samples`` training rows (seeded), in the units
@@ -255,6 +263,9 @@ class GraspDataModule(pl.LightningDataModule):
         stats = {}
         for m, xs in acc.items():
             x = torch.stack(xs).transpose(0, 1).reshape(xs[0].shape[0], -1)
+            if m in keys.FIELD_MODALITIES:  # a vector field scaled about 0 (no load), so a mirror stays one
+                stats[m] = {"mean": [0.0] * x.shape[0], "std": x.pow(2).mean(1).sqrt().clamp_min(1e-12).tolist()}
+                continue
             stats[m] = {"mean": x.mean(1).tolist(), "std": x.std(1).clamp_min(1e-6).tolist()}
             if m in keys.VECTOR_MODALITIES:  # and of the log, for a model that reads forces in log units
                 lx = log_force(x)

@@ -170,8 +170,9 @@ class FusionNet(nn.Module):
 
     def forward(self, batch: dict[str, torch.Tensor], augment: nn.Module | None = None) -> torch.Tensor:
         images = self.preprocess(batch)
-        if augment is not None:  # image augmentations; vectors pass unchanged
-            images = {m: augment(x) if x.ndim == 4 else x for m, x in images.items()}
+        if augment is not None:  # image augmentations; vectors pass unchanged, a vector field mirrors its x too
+            images = {m: augment(x, field=m in keys.FIELD_MODALITIES) if x.ndim == 4 else x
+                      for m, x in images.items()}
         return self.head(self.forward_features(images)).squeeze(-1)
 
 
@@ -189,12 +190,18 @@ class BatchAugment(nn.Module):
     def active(self) -> bool:
         return any(v > 0 for v in (self.hflip, self.shift, self.brightness, self.contrast))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, field: bool = False) -> torch.Tensor:
+        """``field``: x's channels are an in-plane vector (x, y) per pixel (a shear field, normalised about 0, see
+        ``GraspDataModule.norm_stats``), so a mirrored image also negates channel 0, as the mirrored load would, and
+        no brightness is added."""
         b = x.shape[0]
         u = lambda: torch.rand(b, 1, 1, 1, device=x.device) * 2 - 1  # noqa: E731  uniform in [-1, 1]
         if self.hflip > 0:
             flip = torch.rand(b, 1, 1, 1, device=x.device) < self.hflip
-            x = torch.where(flip, x.flip(-1), x)
+            mirrored = x.flip(-1)
+            if field:
+                mirrored = mirrored * torch.tensor([-1.0] + [1.0] * (x.shape[1] - 1), device=x.device)[:, None, None]
+            x = torch.where(flip, mirrored, x)
         if self.shift > 0:
             theta = torch.zeros(b, 2, 3, device=x.device)
             theta[:, 0, 0] = theta[:, 1, 1] = 1
@@ -204,6 +211,6 @@ class BatchAugment(nn.Module):
         if self.contrast > 0:
             mean = x.mean(dim=(1, 2, 3), keepdim=True)
             x = (x - mean) * (1 + self.contrast * u()) + mean
-        if self.brightness > 0:
+        if self.brightness > 0 and not field:  # a field has no brightness: an offset would be a load
             x = x + self.brightness * u()
         return x

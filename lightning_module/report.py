@@ -97,6 +97,12 @@ PAPER_LABELS = {
     "vision_force": "V+F",  # not in the paper: what the friction law needs, which object and how hard it is held
     "vision_hold": "V+H",  # not in the paper: as V+F with the commanded hold force instead of the measured pad forces
     "vision_touch_left_force": "V+T(L)+F",  # not in the paper: what touch adds to V+F
+    # not in the paper: the lift probe's readings (after a ~1 cm lift; EpisodeConfig.probe_height), S = shear field
+    "probe_force": "F@probe",
+    "probe_touch_left_force": "T(L)+F@probe",
+    "probe_touch_left_shear_force": "T(L)+S+F@probe",
+    "vision_probe_force": "V+F@probe",
+    "vision_probe_touch_left_shear_force": "V+T(L)+S+F@probe",
 }
 PAPER_TABLE1 = {  # accuracy % mean, std
     "vision_depth_touch_both": (82.7, 0.6),
@@ -685,7 +691,8 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
            "\n## Accuracy vs. training-set size\n\n![accuracy vs N](accuracy_vs_n.png)\n"]
     selection = [p for f in folders for p in sorted(f.rglob("grasp_selection.json"))]
     if selection:
-        md.append("\n## Grasp selection by the predictor\n\nLift success of the planner's first choice vs. the "
+        md.append("\n## Grasp selection by the predictor\n\nLift success (a run's name says where it scored the "
+                  "pose-stable label instead) of the planner's first choice vs. the "
                   "predictor's choice among K candidates, from the same saved states; every candidate is lifted, so "
                   "*random* (mean over the K) and *oracle* (some candidate held: the most any ranking of these "
                   "candidates could reach) come from the same episodes.\n\n"
@@ -710,6 +717,8 @@ def write_report(folders: list[Path], out: Path, dataset: Path | None = None) ->
             except ValueError as e:  # e.g. the same episodes run twice
                 log.warning("%s not pooled: %s", name, e)
         for name, s in [(p.parent.name, s) for p, s in results] + pooled:
+            if s.get("label", "lift") != "lift":  # a run scored on another label than the lift (select_grasps label=)
+                name = f"{name} ({s['label']} label)"
             interval = gain_interval(s)
             also = ", ".join(also_chooses(s.get("skip_reasons"))) or "–"
             for split, v in s["splits"].items():

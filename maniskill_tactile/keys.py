@@ -57,6 +57,17 @@ LABEL_STABLE = "label_stable"  # [N] uint8, 1 = LABEL and rotation < stable_max_
 # [N] float32 newtons: what a centred two-pad friction grasp needs on each pad, m g / (2 mu) (mu: the pad-object
 # static friction PhysX combines, `episode.need_force`); shards written before it existed lack it
 NEED_FORCE = "need_force"
+# the lift probe (EpisodeConfig.probe_height > 0): a second reading of both pads after a small lift and a short hold,
+# before the full lift, with the object hanging in the hand; the same arrays as the capture's under PROBE_PREFIX,
+# plus each pad's shear field when the sensor's `shear` is on. Datasets collected without the probe lack them all
+PROBE_PREFIX = "probe_"
+PROBE_TACTILE_LEFT_RGB = PROBE_PREFIX + TACTILE_LEFT_RGB  # [N,h,w,3] uint8
+PROBE_TACTILE_RIGHT_RGB = PROBE_PREFIX + TACTILE_RIGHT_RGB
+PROBE_TACTILE_LEFT_DEFORMATION = PROBE_PREFIX + TACTILE_LEFT_DEFORMATION  # [N,h,w] float32 m
+PROBE_TACTILE_RIGHT_DEFORMATION = PROBE_PREFIX + TACTILE_RIGHT_DEFORMATION
+PROBE_TACTILE_LEFT_SHEAR = PROBE_PREFIX + "tactile_left_shear"  # [N,h,w,2] float32 m (x columns, y rows)
+PROBE_TACTILE_RIGHT_SHEAR = PROBE_PREFIX + "tactile_right_shear"
+PROBE_PAD_FORCE = PROBE_PREFIX + PAD_FORCE  # [N,2] float32 N (left, right)
 LABEL_KEYS = {"lift": LABEL, "stable": LABEL_STABLE}  # what a training run may take as its label, and its dataset key
 LABELS = tuple(LABEL_KEYS)
 IMAGE_KEYS = (
@@ -80,8 +91,15 @@ FORCE_MODALITY = "force"  # the measured pad forces (PAD_FORCE, [2] newtons): a 
 # the commanded hold force (HOLD_FORCE, [1] newtons): what the robot asks its gripper for, known before any reading;
 # the measured pad forces scatter around it (a heavy object leans on one pad: 3.7 / 16.3 N at a 5 N command)
 HOLD_MODALITY = "hold"
-MODALITIES = (VISION, DEPTH_MODALITY, TOUCH_LEFT, TOUCH_RIGHT, FORCE_MODALITY, HOLD_MODALITY)
-VECTOR_MODALITIES = (FORCE_MODALITY, HOLD_MODALITY)
+# the lift probe's readings (PROBE_*): the left pad's print (rgb or deformation, as TOUCH_LEFT), its shear field (a
+# 2-channel image, [2,h,w] m) and the two pad forces, all taken after the small lift
+PROBE_TOUCH_LEFT = "probe_touch_left"
+PROBE_SHEAR_LEFT = "probe_shear_left"
+PROBE_FORCE_MODALITY = "probe_force"
+MODALITIES = (VISION, DEPTH_MODALITY, TOUCH_LEFT, TOUCH_RIGHT, FORCE_MODALITY, HOLD_MODALITY, PROBE_TOUCH_LEFT,
+              PROBE_SHEAR_LEFT, PROBE_FORCE_MODALITY)
+VECTOR_MODALITIES = (FORCE_MODALITY, HOLD_MODALITY, PROBE_FORCE_MODALITY)
+FIELD_MODALITIES = (PROBE_SHEAR_LEFT,)  # images of in-plane vectors: channel 0 = x (columns); a mirror flips its sign
 
 # --- attempt outcomes (one reason per rejected attempt; None/"" = kept) ---------------------------------------
 REJECT_MISSED = "missed"  # neither pad touched the object

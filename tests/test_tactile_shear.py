@@ -97,6 +97,52 @@ def test_direction_rotates_with_the_load_and_size_scales_with_it():
     assert torch.allclose(stiff, u1 / 2)
 
 
+def _moment_about_centroid(d, u):
+    """(net force [N,2], moment [N]) of the traction a field ``u`` implies, about the print's pressure centroid."""
+    x, y_up = model.pixel_centers(CFG, dtype=torch.float64)
+    yy, xx = torch.meshgrid(-y_up, x, indexing="ij")
+    tau = u.double() * CFG.shear_modulus / CFG.gel_thickness
+    w = d.double()
+    cx = (w * xx).sum(dim=(1, 2)) / w.sum(dim=(1, 2))
+    cy = (w * yy).sum(dim=(1, 2)) / w.sum(dim=(1, 2))
+    rx, ry = xx[None] - cx[:, None, None], yy[None] - cy[:, None, None]
+    moment = ((rx * tau[..., 1] - ry * tau[..., 0]) * A_PX).sum(dim=(1, 2))
+    return tau.sum(dim=(1, 2)) * A_PX, moment
+
+
+def test_pure_torsion_on_a_uniform_face_is_a_rigid_turn_carrying_the_moment_and_no_force():
+    d = flat_face()
+    moment = torch.tensor([2e-3])  # 2 mN m: a 30 mm lever of a 0.13 kg object shared by two pads
+    u = model.shear_field(d, torch.zeros(1, 2), CFG, torsion=moment)
+    net, carried = _moment_about_centroid(d, u)
+    assert torch.allclose(net, torch.zeros_like(net), atol=1e-12)
+    assert float(carried[0]) == pytest.approx(2e-3, rel=1e-6)
+    # a rigid turn of a uniform face: u = omega z x (r - c), omega = M t / (G J), J = a^4 / 6 of the square face
+    side = 50 * P
+    omega = 2e-3 * CFG.gel_thickness / (CFG.shear_modulus * (50 * 50 * A_PX) * side**2 / 6)
+    # pixel (row 65, col 60): 5.5 px right of the face's centre column (54.5), 0.5 px below its centre row (64.5)
+    rx, ry = (60 - 54.5) * P, (65 - 64.5) * P
+    assert float(u[0, 65, 60, 0]) == pytest.approx(-omega * ry, rel=2e-3)
+    assert float(u[0, 65, 60, 1]) == pytest.approx(omega * rx, rel=2e-3)
+    # positive moment turns +x towards +y: right of the centre the surface moves down the rows
+    assert float(u[0, 64, 79, 1]) > 0 and float(u[0, 64, 30, 1]) < 0
+    assert torch.count_nonzero(u[0][d[0] == 0]) == 0
+
+
+def test_torsion_and_force_superpose_and_the_moment_follows_a_sphere_print():
+    d = sphere_print()
+    force, moment = torch.tensor([[0.4, 1.0]]), torch.tensor([-1.5e-3])
+    both = model.shear_field(d, force, CFG, torsion=moment)
+    assert torch.allclose(both, model.shear_field(d, force, CFG) + model.shear_field(d, torch.zeros(1, 2), CFG,
+                                                                                      torsion=moment), atol=1e-12)
+    net, carried = _moment_about_centroid(d, both)
+    assert torch.allclose(net, force.double(), rtol=1e-5)
+    assert float(carried[0]) == pytest.approx(-1.5e-3, rel=1e-5)
+    assert torch.count_nonzero(model.shear_field(torch.zeros_like(d), force, CFG, torsion=moment)) == 0
+    with pytest.raises(ValueError, match="torsion"):
+        model.shear_field(d, force, CFG, torsion=torch.zeros(2))
+
+
 def test_bad_shapes_raise():
     with pytest.raises(ValueError):
         model.shear_field(torch.zeros(CFG.height, CFG.width), torch.zeros(1, 2), CFG)

@@ -15,6 +15,15 @@ For every sample of a recorded dataset it computes, from what the dataset alread
                the residual of log(print area) after a per-object line in log(weaker pad force): under the pressure
                gel a larger force also prints a larger area, so this is the contact's shape (edge vs face) at a
                given force
+and, on a dataset collected with the lift probe (the ``probe_*`` columns, shear on):
+  probe moment the moment (mN m) the left pad's shear field carries about its print's centroid after the small
+               lift: the object's weight x lever, halved, up to what friction holds (`env.hand_load`)
+  probe moment per force
+               that moment over the weaker pad's force at the probe (mm): near mu x r_eff the pad is at its grip's
+               limit and the object turns
+  probe print shift
+               how far (mm) the left print's pressure centroid moved from the capture to the probe: slip or turn in
+               the first centimetre (the gel's diagonal where the probe's print is empty)
 and reports each one's AUROC for the outcome (the lift label, or the pose-stable one) among the samples of one
 object (0.5 = no information; a value below 0.5 means more of it predicts failure), averaged over the objects whose samples hold both classes, with a
 95 % interval that resamples whole objects. Nothing is scripted: the outcomes are PhysX's. With the visible lever
@@ -63,13 +72,18 @@ from maniskill_tactile.tactile.config import TactileSensorConfig
 
 MEASURED = ("hold_force", "pad_force", "lever_arm", "print_area")  # read or computed per sample
 FEATURES = (*MEASURED, "area_beyond_force")  # ... and derived from them per object
+PROBE_FEATURES = ("probe_moment", "probe_moment_per_force", "probe_print_shift")  # with the lift probe's columns
 UNITS = {"hold_force": "N", "pad_force": "N", "lever_arm": "mm", "print_area": "mm²", "area_beyond_force": "log",
-         "visible_lever": "mm"}
+         "visible_lever": "mm", "probe_moment": "mN m", "probe_moment_per_force": "mm", "probe_print_shift": "mm"}
 NAMES = {"hold_force": "hold force (commanded)", "pad_force": "weaker pad's force at capture",
          "lever_arm": "lever arm of the centre of mass", "print_area": "left print area",
-         "area_beyond_force": "print area beyond the force's", "visible_lever": "lever of the visible centroid"}
+         "area_beyond_force": "print area beyond the force's", "visible_lever": "lever of the visible centroid",
+         "probe_moment": "probe: moment in the left shear field", "probe_moment_per_force": "probe: moment per force",
+         "probe_print_shift": "probe: left print's shift since the capture"}
 SEES = {"hold_force": "force reading", "pad_force": "force reading (F)", "lever_arm": "vision, depth",
-        "print_area": "touch", "area_beyond_force": "touch", "visible_lever": "overhead depth (planning)"}
+        "print_area": "touch", "area_beyond_force": "touch", "visible_lever": "overhead depth (planning)",
+        "probe_moment": "touch at the probe (S)", "probe_moment_per_force": "touch + force at the probe (S+F)",
+        "probe_print_shift": "touch at the probe and before"}
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -99,6 +113,28 @@ def _optional(reader: ShardReader, row, key: str) -> bool:
         return False
 
 
+def _centroid(d: np.ndarray, px: float) -> np.ndarray:
+    """(x, y) m of a deformation map's pressure centroid (pixels from the top-left; NaN when nothing is pressed)."""
+    w = np.clip(d, 0.0, None)
+    total = w.sum()
+    if total <= 0:
+        return np.full(2, np.nan)
+    rows, cols = np.indices(w.shape)
+    return np.array([(w * cols).sum(), (w * rows).sum()]) / total * px
+
+
+def field_moment(shear: np.ndarray, d: np.ndarray, cfg: TactileSensorConfig) -> float:
+    """N m: the moment about the print's pressure centroid of the traction ``G / t * u`` a shear field ``u``
+    [H, W, 2] (x columns, y rows) implies, the inverse of `tactile.model.shear_field`'s torsion."""
+    c = _centroid(d, cfg.pixel_size)
+    if not np.isfinite(c).all():
+        return 0.0
+    rows, cols = np.indices(d.shape)
+    rx, ry = cols * cfg.pixel_size - c[0], rows * cfg.pixel_size - c[1]
+    tau = shear.astype(np.float64) * cfg.shear_modulus / cfg.gel_thickness
+    return float(((rx * tau[..., 1] - ry * tau[..., 0]) * cfg.pixel_size**2).sum())
+
+
 def sample_features(root: Path, split: str, label: str = "lift") -> dict[str, np.ndarray]:
     """Per sample: the quantities of `MEASURED` (+ ``visible_lever`` and ``need_force`` where the shards hold
     them), ``label`` (the lift label, or with ``label="stable"`` the pose-stable one) and ``object_id``."""
@@ -123,12 +159,26 @@ def sample_features(root: Path, split: str, label: str = "lift") -> dict[str, np
     if from_shard and not _optional(reader, first, label_key):
         raise SystemExit(f"{root}: no {label_key!r} in the shards or index.csv (label={label}): collected before the "
                          "pose-stable label existed?")
+    probe = _optional(reader, first, keys.PROBE_TACTILE_LEFT_SHEAR)
+    probe_names = (keys.PROBE_TACTILE_LEFT_SHEAR, keys.PROBE_TACTILE_LEFT_DEFORMATION, keys.PROBE_PAD_FORCE)
     names += tuple(key for _, key in optional) + ((label_key,) if from_shard else ())
     for name, _ in optional:
         out[name] = []
+    for name in PROBE_FEATURES if probe else ():
+        out[name] = []
+    sensor = TactileSensorConfig()
     try:
         for row in tqdm(index.itertuples(), total=len(index), desc="samples", unit="smp"):
             grasp, pose, hold, pad, deform, source, *extra = reader.read(row.shard, int(row.row), names)
+            if probe:
+                shear, probe_deform, probe_pad = reader.read(row.shard, int(row.row), probe_names)
+                moment = abs(field_moment(shear, probe_deform, sensor))
+                out["probe_moment"].append(moment * 1000)
+                out["probe_moment_per_force"].append(moment / max(float(np.min(probe_pad)), 1e-3) * 1000)
+                shift = _centroid(probe_deform, px) - _centroid(deform, px)
+                lost = np.hypot(*probe_deform.shape) * px  # no print left at the probe: the gel's diagonal
+                out["probe_print_shift"].append(float(np.linalg.norm(shift) if np.isfinite(shift).all() else lost)
+                                                * 1000)
             for (name, _), v in zip(optional, extra, strict=False):
                 out[name].append(float(v) * (1000 if name == "visible_lever" else 1))
             source = source.decode() if isinstance(source, bytes) else str(source)
@@ -233,7 +283,7 @@ def bin_rows(f: dict[str, np.ndarray], low: float = 0.2, high: float = 0.8, min_
              + (f" ({', '.join(mixed)})" if mixed else "") + ". AUROC of each quantity within a cell, mean over the "
              "cells with both classes, 95 % interval resampling whole objects:", "",
              "| quantity | seen by | cells | objects | mean AUROC | 95 % interval |", "|---|---|---|---|---|---|"]
-    features = [k for k in (*FEATURES, "visible_lever") if k in f and k != "hold_force"]
+    features = [k for k in (*FEATURES, "visible_lever", *PROBE_FEATURES) if k in f and k != "hold_force"]
     for feat in features:
         cells = within_bin_aurocs(f[feat], f["label"], f["object_id"], bins)
         per_obj: dict[str, list[float]] = {}
@@ -254,7 +304,7 @@ def report(f: dict[str, np.ndarray], root: Path, split: str, label: str = "lift"
              "| quantity | seen by | objects | mean AUROC | 95 % interval | median (all samples) |",
              "|---|---|---|---|---|---|"]
     per_feature = {}
-    features = (*FEATURES, "visible_lever") if "visible_lever" in f else FEATURES
+    features = [k for k in (*FEATURES, "visible_lever", *PROBE_FEATURES) if k in f]
     for feat in features:
         per_obj = {}
         for obj in objects:

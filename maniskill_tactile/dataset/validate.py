@@ -41,7 +41,10 @@ log = logging.getLogger(__name__)
 # shards written before these existed lack them (docs/dataset_format.md)
 OPTIONAL_KEYS = frozenset({keys.HOLD_FORCE, keys.GRASP_LEVER, keys.HOLD_ROTATION_DEG, keys.HOLD_SLIP_MM,
                            keys.LABEL_STABLE, keys.NEED_FORCE, keys.GRASP_ALONG, keys.GRASP_HALF_LENGTH,
-                           keys.GRASP_SPREAD})
+                           keys.GRASP_SPREAD, keys.PROBE_PAD_FORCE, keys.PROBE_TACTILE_LEFT_RGB,
+                           keys.PROBE_TACTILE_RIGHT_RGB, keys.PROBE_TACTILE_LEFT_DEFORMATION,
+                           keys.PROBE_TACTILE_RIGHT_DEFORMATION, keys.PROBE_TACTILE_LEFT_SHEAR,
+                           keys.PROBE_TACTILE_RIGHT_SHEAR})
 MAX_LISTED = 20  # problems spelled out in the error message; the count covers all
 
 

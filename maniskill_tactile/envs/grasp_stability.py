@@ -20,12 +20,14 @@ from mani_skill.utils.structs.pose import Pose
 from mani_skill.utils.structs.types import SimConfig
 
 from maniskill_tactile import keys
+from maniskill_tactile.agents.pad_contact import GEL_CONTACT_RADIUS, disc_moment_radius
 from maniskill_tactile.envs import arguments, scene_parts
 from maniskill_tactile.objects.sources import SOURCES
 from maniskill_tactile.objects.user import register_objects
 from maniskill_tactile.tactile.attach import tactile_images
 
 log = logging.getLogger(__name__)
+GRAVITY = 9.81  # m/s^2, as in ManiSkill's scenes
 
 ROBOT_BASE = (-0.615, 0.0, 0.0)
 # arm folded back and up, hand pointing down: out of the overhead camera's view, so planning depth sees only the scene
@@ -596,6 +598,42 @@ class TactileGraspStabilityEnv(BaseEnv):
         }
         out.update(self.tactile.capture(forces, self.obj))
         return out
+
+    def hand_load(self, forces: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """What each pad carries of an object hanging at rest in the hand: ``([B, P, 2] N in-plane force, [B, P] N m
+        moment about the gel's outward normal)`` that the object applies to each pad, in its gel frame (the
+        arguments ``tactile.capture`` takes for the shear field).
+
+        PhysX reports no friction impulses (``docs/tactile.md``), so this is the quasi-static estimate: the two
+        pads share the object's weight and its moment about the hand's centre (the TCP, on the closing axis) in
+        halves, and each pad's share is capped by what friction can carry there: ``mu N`` of force and
+        ``mu N r_eff`` of moment, ``r_eff`` the friction moment radius of the gel's print (a uniform disc of
+        ``agents.pad_contact.GEL_CONTACT_RADIUS``: 4.1 mm), ``mu`` ``grip_friction``, ``N`` ``forces`` (default:
+        ``pad_forces()``). A grasp whose object turns in the hand reads the cap. Valid once the object is off the
+        table (the lift probe); resting on it, the table carries what this puts on the pads."""
+        forces = self.pad_forces() if forces is None else forces
+        b, n_pad = forces.shape
+        weight = torch.zeros(b, 3, device=self.device)
+        weight[:, 2] = -self.object_masses * GRAVITY  # gravity's pull on the object
+        com = self.obj.pose.p + quaternion_apply(self.obj.pose.q, self.object_com_local)
+        moment = torch.cross(com - self.agent.tcp.pose.p, weight, dim=1)  # gravity's moment about the TCP
+        share = lambda v: (v / n_pad)[:, None, :].expand(b, n_pad, 3)  # noqa: E731  what the object puts on a pad
+        tangential = self.tactile.in_gel_frame(share(weight))[..., :2]
+        torsion = self.tactile.in_gel_frame(share(moment))[..., 2]
+        limit = self.grip_friction[:, None] * forces.clamp(min=0.0)  # [B, P] N
+        size = tangential.norm(dim=-1)
+        tangential = tangential * torch.where(size > limit, limit / size.clamp(min=1e-12), torch.ones_like(size))[..., None]
+        reach = limit * disc_moment_radius(GEL_CONTACT_RADIUS)
+        return tangential, torch.maximum(torch.minimum(torsion, reach), -reach)
+
+    def capture_probe(self) -> dict[str, Any]:
+        """The lift probe's reading (``grasp.episode``, ``EpisodeConfig.probe_height``): both pads and their forces
+        now, no camera; with the sensor's ``shear`` on, each pad's shear field from ``hand_load``. Returns
+        {TACTILE_LEFT/RIGHT: {RGB, DEFORMATION[, SHEAR]}, PAD_FORCES: [B,2] N}."""
+        forces = self.pad_forces()
+        tangential, torsion = self.hand_load(forces)
+        return {keys.PAD_FORCES: forces,
+                **self.tactile.capture(forces, self.obj, tangential=tangential, torsion=torsion)}
 
 
 def depth_textures(depth_m: torch.Tensor) -> dict[str, torch.Tensor]:

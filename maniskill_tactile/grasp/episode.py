@@ -177,6 +177,12 @@ class EpisodeConfig:
     # its centre of mass, ~0.2 s each, so a grasp that lets the object turn has turned by then); 0 = read them
     # with the lift label
     stable_hold_time: float = 0.5
+    # the lift probe (off at 0): after the capture, lift this far at lift_speed, hold probe_hold_time, then read both
+    # pads again (the object now hangs in the hand: its weight and its moment about the hand load the pads,
+    # env.capture_probe) before the lift goes on to lift_height; ~1 cm clears the table without the swing of a
+    # full lift. The pose-stable label still measures from the capture
+    probe_height: float = 0.0  # m
+    probe_hold_time: float = 0.2  # s: one quarter-period of the slowest swing (see stable_hold_time) to settle
     stable_max_rotation: float = 10.0  # degrees of the object's rotation in the hand, capture -> end of the hold
     stable_max_slip: float = 0.01  # m its centre of mass moved in the hand over the same span
     touch_force: float = 0.2  # N: below this on both pads the grasp "missed"
@@ -188,12 +194,16 @@ class EpisodeConfig:
     def __post_init__(self):
         if isinstance(self.hold_force_dist, Mapping):  # a dict, or Hydra's DictConfig
             self.hold_force_dist = HoldForce(**self.hold_force_dist)
-        for name in ("stable_hold_time", "stable_max_rotation", "stable_max_slip"):
+        for name in ("stable_hold_time", "stable_max_rotation", "stable_max_slip", "probe_height", "probe_hold_time"):
             v = getattr(self, name)
+            zero_ok = name in ("stable_hold_time", "probe_height", "probe_hold_time")
             if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v < 0 or \
-                    (name != "stable_hold_time" and v == 0):
-                raise ValueError(f"EpisodeConfig.{name} must be a finite number "
-                                 f"{'>= 0 s' if name == 'stable_hold_time' else '> 0'}, got {v!r}")
+                    (not zero_ok and v == 0):
+                raise ValueError(f"EpisodeConfig.{name} must be a finite number {'>= 0' if zero_ok else '> 0'}, "
+                                 f"got {v!r}")
+        if self.probe_height >= self.lift_height:
+            raise ValueError(f"EpisodeConfig.probe_height ({self.probe_height} m) must stay below lift_height "
+                             f"({self.lift_height} m): the probe is a pause on the way up")
 
 
 @dataclass
@@ -329,6 +339,7 @@ class GraspExecution:
     hold_rotation: torch.Tensor | None = None  # [B] deg, the object's rotation in the hand, capture -> end of hold
     hold_slip: torch.Tensor | None = None  # [B] m, its centre of mass's motion in the hand over the same span
     label_stable: torch.Tensor | None = None  # [B] bool: lift label, rotation and slip below the thresholds
+    probe: dict | None = None  # env.capture_probe() after the small lift (EpisodeConfig.probe_height > 0)
 
 
 def reset_episode(env, seeds: list[int]) -> Commander:
@@ -582,15 +593,19 @@ def lift_and_label(
     step = _stepper(base, ex.unstable)
     t = time.perf_counter()
     base.mark_lift_start()
-    n_lift = max(1, int(round(cfg.lift_height / (cfg.lift_speed * base.control_timestep))))
-    top = grasp.center + torch.tensor([0.0, 0.0, cfg.lift_height], device=base.device)
-    q_now = base.agent.robot.get_qpos().clone()
-    q_now[:, cmd.arm_idx] = ex.grasp_q  # plan from the commanded pose, not the (contact-sagged) measured one
-    path = cmd.line(grasp.center, top, grasp.yaw, q_now, n_lift)
-    if path is None:
-        log.warning("IK found no lift for grasps %s", grasp.as_array().tolist())
-        ex.unstable[:] = True
-        path = [ex.grasp_q] * n_lift
+
+    def line(start_height: float, end_height: float, q_from: torch.Tensor) -> list[torch.Tensor]:
+        n = max(1, int(round((end_height - start_height) / (cfg.lift_speed * base.control_timestep))))
+        up = torch.tensor([0.0, 0.0, 1.0], device=base.device)
+        q_now = base.agent.robot.get_qpos().clone()
+        q_now[:, cmd.arm_idx] = q_from  # plan from the commanded pose, not the (contact-sagged) measured one
+        path = cmd.line(grasp.center + start_height * up, grasp.center + end_height * up, grasp.yaw, q_now, n)
+        if path is None:
+            log.warning("IK found no lift for grasps %s", grasp.as_array().tolist())
+            ex.unstable[:] = True
+            path = [q_from] * n
+        return path
+
     def hold(arm_q):
         step(cmd.action(arm_q, ex.hold_w))
         if ex.squeeze_servo:
@@ -598,6 +613,14 @@ def lift_and_label(
         else:
             ex.hold_w = _servo(base, cmd, cfg, ex.hold_w)
 
+    q_from, start = ex.grasp_q, 0.0
+    if cfg.probe_height > 0:  # rise probe_height, hold, read the pads with the object hanging, then go on
+        probe = line(0.0, cfg.probe_height, q_from)
+        for arm_q in probe + probe[-1:] * int(round(cfg.probe_hold_time / base.control_timestep)):
+            hold(arm_q)
+        ex.probe = base.capture_probe()
+        q_from, start = probe[-1], cfg.probe_height
+    path = line(start, cfg.lift_height, q_from)
     for arm_q in path + path[-1:] * int(round(cfg.post_lift_time / base.control_timestep)):
         hold(arm_q)
     label = base.evaluate()["success"] & ~ex.unstable
@@ -629,6 +652,26 @@ def hand_motion(before: tuple[torch.Tensor, torch.Tensor], after: tuple[torch.Te
     dq = quaternion_multiply(after[0], quaternion_invert(before[0]))
     angle = 2 * torch.atan2(torch.linalg.norm(dq[:, 1:], dim=1), dq[:, 0].abs())
     return torch.rad2deg(angle), torch.linalg.norm(after[1] - before[1], dim=1)
+
+
+def probe_columns(ex: GraspExecution) -> dict[str, np.ndarray]:
+    """The lift probe's dataset columns (keys.PROBE_*: both prints, the shear fields when the sensor gives them, the
+    pad forces); {} when the attempt had no probe."""
+    if ex.probe is None:
+        return {}
+    out = {keys.PROBE_PAD_FORCE: ex.probe[keys.PAD_FORCES].detach().cpu().numpy().astype(np.float32)}
+    for pad, rgb, deformation, shear in (
+        (keys.TACTILE_LEFT, keys.PROBE_TACTILE_LEFT_RGB, keys.PROBE_TACTILE_LEFT_DEFORMATION,
+         keys.PROBE_TACTILE_LEFT_SHEAR),
+        (keys.TACTILE_RIGHT, keys.PROBE_TACTILE_RIGHT_RGB, keys.PROBE_TACTILE_RIGHT_DEFORMATION,
+         keys.PROBE_TACTILE_RIGHT_SHEAR),
+    ):
+        reading = ex.probe[pad]
+        out[rgb] = reading[keys.RGB].detach().cpu().numpy()
+        out[deformation] = reading[keys.DEFORMATION].detach().cpu().numpy().astype(np.float32)
+        if keys.SHEAR in reading:
+            out[shear] = reading[keys.SHEAR].detach().cpu().numpy().astype(np.float32)
+    return out
 
 
 def stable_columns(ex: GraspExecution) -> dict[str, np.ndarray]:
@@ -729,9 +772,9 @@ def reject_reasons(ex: GraspExecution, config: EpisodeConfig | None = None) -> l
 
 def episode_sample(env, seeds: list[int], ex: GraspExecution, label: torch.Tensor) -> dict[str, np.ndarray]:
     """The dataset row (keys.py -> [B, ...] arrays) of an executed, labelled grasp (with `stable_columns` once
-    lifted)."""
+    lifted, and `probe_columns` after a lift probe)."""
     return _sample(env.unwrapped, seeds, ex.data, ex.grasp, ex.width, ex.obj_pose, label, ex.hold_force) \
-        | stable_columns(ex)
+        | stable_columns(ex) | probe_columns(ex)
 
 
 # ------------------------------------------------------------------------------------------------ episode

@@ -319,7 +319,8 @@ def render_rgb(
     return img.round_().clamp_(0, 255).to(torch.uint8)
 
 
-def shear_field(deformation: torch.Tensor, tangential_force: torch.Tensor, cfg: TactileSensorConfig) -> torch.Tensor:
+def shear_field(deformation: torch.Tensor, tangential_force: torch.Tensor, cfg: TactileSensorConfig,
+                torsion: torch.Tensor | None = None) -> torch.Tensor:
     """In-plane displacement ``[N, H, W, 2]`` float32 (m) of the gel surface under the contact's tangential force:
     what a GelSight's markers (or TacSL's shear field) show.
 
@@ -334,9 +335,16 @@ def shear_field(deformation: torch.Tensor, tangential_force: torch.Tensor, cfg: 
     gel is not pressed (no blur; a real gel drags its surroundings a little, which this leaves out), and it is
     linear (no cap: a large load on a tiny contact gives a displacement a real gel would not reach before it slips).
 
+    ``torsion`` ``[N]`` (N m) adds the field of a moment the object applies about the gel's normal (+z = x cross y,
+    so a positive moment turns +x towards +y): a rigid turn of the surface about the pressure centroid ``c``, the
+    traction again shared in proportion to the pressure, ``tau = M d (z x (r - c)) / sum(d |r - c|^2 A_px)``, so
+    it carries exactly ``M`` about ``c`` and no net force (the field integrates to zero); a GelSight's markers show
+    such a load as a swirl.
+
     Args:
         deformation: ``[N, H, W]`` m, as from ``deformation_from_distance``.
         tangential_force: ``[N, 2]`` N in the gel plane (gel-frame x, y).
+        torsion: ``[N]`` N m about the gel's normal, or None (none).
     """
     if deformation.dim() != 3:
         raise ValueError(f"deformation must be [N, H, W], got shape {tuple(deformation.shape)}")
@@ -351,4 +359,19 @@ def shear_field(deformation: torch.Tensor, tangential_force: torch.Tensor, cfg: 
     # u = tau * t / G with tau = F_t * d / sum(d * A_px)
     scale = torch.where(total > 0, cfg.gel_thickness / (cfg.shear_modulus * safe), torch.zeros_like(total))
     field = d[..., None] * (scale[:, None] * force)[:, None, None, :]
+    if torsion is not None:
+        moment = torch.as_tensor(torsion, device=deformation.device).to(torch.float64).reshape(-1)
+        if moment.shape[0] != n:
+            raise ValueError(f"torsion has {moment.shape[0]} rows for {n} deformation maps")
+        x, y_up = pixel_centers(cfg, dtype=torch.float64, device=deformation.device)
+        y = -y_up  # the field's y runs down the rows
+        w = d.flatten(1).sum(dim=1)
+        safe_w = torch.where(w > 0, w, torch.ones_like(w))
+        cx = (d.sum(dim=1) * x).sum(dim=1) / safe_w  # [N] the pressure centroid
+        cy = (d.sum(dim=2) * y).sum(dim=1) / safe_w
+        rx, ry = x[None, None, :] - cx[:, None, None], y[None, :, None] - cy[:, None, None]
+        polar = (d * (rx**2 + ry**2)).flatten(1).sum(dim=1) * area  # [N] m^3 * m^2
+        k = torch.where(polar > 0, moment / torch.where(polar > 0, polar, torch.ones_like(polar)),
+                        torch.zeros_like(polar)) * cfg.gel_thickness / cfg.shear_modulus
+        field = field + torch.stack([-ry.expand_as(d), rx.expand_as(d)], dim=-1) * (d * k[:, None, None])[..., None]
     return field.to(torch.float32)

@@ -290,6 +290,11 @@ class TactileSensor:
 
     def _in_gel_plane(self, total: torch.Tensor) -> torch.Tensor:
         """``[B, P, 2]`` float32: world force vectors ``[B, P, 3]`` on the pads in each pad's gel frame, x and y."""
+        return self.in_gel_frame(total)[..., :2]
+
+    def in_gel_frame(self, total: torch.Tensor) -> torch.Tensor:
+        """``[B, P, 3]`` float32: world vectors ``[B, P, 3]`` (a force or a moment on each pad) in each pad's gel
+        frame: x along the image columns, y down the rows, z the gel's outward normal (towards the object)."""
         if self.scene.gpu_sim_enabled:
             rots = torch.stack([link.pose.to_transformation_matrix()[..., :3, :3] for link in self.links], dim=1)
         else:
@@ -299,7 +304,7 @@ class TactileSensor:
         gel = torch.from_numpy(np.stack(self._gel_rot)).to(device=total.device, dtype=torch.float64)  # gel -> link
         world_to_gel = gel.transpose(-1, -2)[None] @ rots.transpose(-1, -2)  # [B, P, 3, 3]
         f = (world_to_gel @ total.to(torch.float64)[..., None])[..., 0]
-        return f[..., :2].to(torch.float32).to(self.device)
+        return f.to(torch.float32).to(self.device)
 
     def pad_tangential_forces(self, object_actor=None) -> torch.Tensor:
         """``[B, P, 2]`` float32 N: the in-plane (shear) force every non-robot actor (only ``object_actor`` when
@@ -643,7 +648,8 @@ class TactileSensor:
         return self._camera_distance(object_actor)
 
     def capture(self, forces: torch.Tensor | None = None, object_actor=None,
-                tangential: torch.Tensor | None = None) -> dict[str, dict[str, torch.Tensor]]:
+                tangential: torch.Tensor | None = None,
+                torsion: torch.Tensor | None = None) -> dict[str, dict[str, torch.Tensor]]:
         """Render every pad now.
 
         Args:
@@ -656,6 +662,9 @@ class TactileSensor:
                 the columns, y down the rows) for the shear field; ``None``: ``pad_tangential_forces``, which sees
                 only the in-plane part of the contact normals (PhysX reports no friction impulses, see
                 ``docs/tactile.md``), so a caller with a friction estimate should pass it here.
+            torsion: with ``cfg.shear``, ``[B, P]`` moment (N m) the object applies to each pad about its gel's
+                outward normal, added to the shear field as a swirl (``model.shear_field``); ``None``: none (PhysX
+                reports no friction, so nothing here measures it; ``grasp.episode.hand_load`` estimates it).
 
         Returns:
             ``{pad name: {keys.RGB: [B,H,W,3] uint8, keys.DEFORMATION: [B,H,W] float32 m}}``, e.g.
@@ -677,6 +686,8 @@ class TactileSensor:
                 -1, len(self.pads), 2)
         else:
             tangential = None
+        twist = None if tangential is None or torsion is None else torch.as_tensor(
+            torsion, dtype=torch.float32, device=self.device).reshape(-1, len(self.pads))
         forces = torch.as_tensor(forces, dtype=torch.float32, device=self.device).reshape(-1, len(self.pads))
         if self.cfg.backend == "raycast":
             if object_actor is None and touching is None:
@@ -698,7 +709,8 @@ class TactileSensor:
         for i, name in enumerate(self.names):
             obs[name] = {keys.RGB: rgbs[i], keys.DEFORMATION: deformations[i]}
             if tangential is not None:
-                obs[name][keys.SHEAR] = model.shear_field(deformations[i], tangential[:, i], self.cfg)
+                obs[name][keys.SHEAR] = model.shear_field(deformations[i], tangential[:, i], self.cfg,
+                                                          None if twist is None else twist[:, i])
         return obs
 
     def _render_rgb(self, deformation: torch.Tensor, n_pad: int) -> list[torch.Tensor]:
