@@ -143,10 +143,18 @@ def result_name(protocol: str) -> str:
     return "grasp_selection.json" if protocol == "restore" else f"grasp_selection_{protocol}.json"
 
 
+def outcome_name(result: dict) -> str:
+    """What a result's success rates count: the lift label (the default, and every result written before label=
+    existed) or the pose-stable one."""
+    label = result.get("label", "lift")
+    return "the pose-stable label" if label == "stable" else f"the {label} label"
+
+
 def deployable_summary(result: dict) -> str:
     levels = result.get("hold_forces")
     lines = [f"deployable grasp selection, k={result['k']}, margin={result['margin']}: candidates probed in one scene "
-             "(no restore), only the chosen lifted; gains with 95 % intervals resampling whole objects"]
+             f"(no restore), only the chosen lifted; success = {outcome_name(result)}; gains with 95 % intervals "
+             "resampling whole objects"]
     if levels:
         lines.append(f"  hold forces {levels} N (a squeeze test per grasp), objective={result.get('objective')} "
                      f"(tau={result.get('tau')}); arm success, and its mean commanded hold force")
@@ -169,8 +177,8 @@ def summary(result: dict) -> str:
     also = ", ".join(also_chooses(result.get("skip_reasons"))) or "none"
     lines = [
         f"grasp selection, k={result['k']}, margin={result.get('margin', 0.0)}, rejected it may choose: {also}: "
-        "lift success of the planner's first choice vs. the predictor's pick (random = mean over the K candidates, "
-        "oracle = best of the K)"
+        f"success ({outcome_name(result)}) of the planner's first choice vs. the predictor's pick (random = mean "
+        "over the K candidates, oracle = best of the K)"
     ]
     for split, v in result["splits"].items():
         gain = 100 * (v["predictor_success"] - v["planner_success"])
@@ -180,6 +188,10 @@ def summary(result: dict) -> str:
             f"first_valid={v['filter_success']:.3f}  random={v['random_success']:.3f}  "
             f"oracle={v['oracle_success']:.3f}  chose_first={v['chose_first_share']:.2f}"
         )
+        gains = [(arm, object_gain_interval(result, arm, "first_valid").get(split)) for arm in ("oracle", "predictor")]
+        if all(g is not None for _, g in gains):
+            lines.append(f"  {'':8s} over first valid, 95 % intervals resampling whole objects: " + "  ".join(
+                f"{arm} {100 * g[0]:+.1f} pp [{100 * g[1]:+.1f}, {100 * g[2]:+.1f}]" for arm, g in gains))
     for split, g in gentle_summary(result).items():
         lines.append(
             f"  {split:8s} hold forces {result['hold_forces']} N, objective={result['objective']} (tau="

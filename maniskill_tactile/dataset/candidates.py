@@ -5,7 +5,8 @@ executes K candidates from one saved state and lifts each, so its candidates are
 grasps of the same object in the same pose, with their outcomes, rejected ones included. `CandidateRecorder` is
 the `on_result` hook of `evaluate_selection`; it writes one shard per batch and, on `close()`, ``index.csv`` with
 the v1 columns plus ``candidate`` (0 = the planner's first choice) and ``reason`` (the reject reason, "" = valid).
-Every candidate of an episode shares the episode's ``seed``.
+Every candidate of an episode shares the episode's ``seed``. ``label`` is the lift label whatever the run scored on
+(``label=stable``); the shards also hold the pose-stable columns (`episode.stable_columns`), as a collection's do.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ class CandidateRecorder:
             ep, j = divmod(row, k)
             self.rows.append({
                 "sample_id": len(self.rows), "object_id": object_id, "scale": f"{attrs['scale']:.4f}",
-                "label": int(result.label[ep, j]), "shard": f"shards/{name}", "row": row,
+                "label": int(sample[keys.LABEL][row]), "shard": f"shards/{name}", "row": row,
                 "seed": int(result.seeds[ep]), "split": split, "candidate": j, "reason": result.reject_reason[ep][j],
             })  # fmt: skip
 

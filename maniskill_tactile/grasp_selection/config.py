@@ -20,7 +20,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from maniskill_tactile import CONFIG_DIR
+from maniskill_tactile import CONFIG_DIR, keys
 from maniskill_tactile.grasp.episode import EpisodeConfig
 from maniskill_tactile.grasp.planner import GraspPerturbation
 
@@ -117,6 +117,11 @@ class SelectionConfig:
     """Which of the dataset's splits to run (known, unknown; null = all)."""
     seed: int = 0
     """Episode seeds derive from it (disjoint from the collection's)."""
+    label: str = "lift"
+    """Which outcome every arm (and the oracle) is scored on: lift (the paper's) or stable (pose-stable).
+    "lift": the object rose with the hand (`lift_and_label`'s return); "stable": lifted, and it neither turned nor
+    slid in the hand during the hold at the top (`GraspExecution.label_stable`, the label a ``data.label=stable``
+    predictor was trained on)."""
     # the choice
     candidates: str = "perturb"
     """Where candidates 1..k-1 come from: perturb (candidate_noise around the first choice) or detector.
@@ -204,6 +209,9 @@ class SelectionConfig:
             raise ValueError(f"SelectionConfig.hold_forces must be a non-empty list of forces > 0 N, got {self.hold_forces!r}")
         if not 0.0 <= self.tau <= 1.0:
             raise ValueError(f"SelectionConfig.tau must be in [0, 1], got {self.tau!r}")
+        if self.label not in keys.LABELS:
+            raise ValueError(f"SelectionConfig.label must be one of {list(keys.LABELS)} (the outcome every arm is "
+                             f"scored on), got {self.label!r}")
         if self.protocol not in PROTOCOLS:
             raise ValueError(f"SelectionConfig.protocol must be one of {PROTOCOLS}, got {self.protocol!r}")
         if self.candidates not in CANDIDATE_SOURCES:

@@ -71,7 +71,14 @@ from maniskill_tactile.grasp.episode import (
 from maniskill_tactile.grasp.planner import GraspPlanner
 
 from .config import SelectionConfig
-from .online import Predictor, candidate_grasps, detector_candidates, episode_batches, object_envs
+from .online import (
+    Predictor,
+    candidate_grasps,
+    detector_candidates,
+    episode_batches,
+    object_envs,
+    read_outcome,
+)
 from .rule import (
     check_skip_reasons,
     choose,
@@ -121,7 +128,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
 
     # arm 1: the first choice, lifted straight away at the episode's own force
     ex = execute_grasp(env, cands[0], episode, cmd, seeds=seeds)
-    labels = {"first_choice": lift_and_label(env, ex, episode).cpu().numpy().astype(bool)}
+    labels = {"first_choice": read_outcome(lift_and_label(env, ex, episode), ex, cfg.label)}
     arm_force = {"first_choice": ex.hold_force.cpu().numpy().astype(np.float64)}
     # and closed straight at the strongest level (strongest fixed); with force_rule.direct_levels at each level below,
     # with what the pads read there (and each lower close is kept, to be squeezed on to the strongest level and
@@ -137,7 +144,7 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
                 pads[force] = torch.as_tensor(ex.data[keys.PAD_FORCES]).float().cpu().numpy()
                 if force < levels[-1]:
                     direct_holds[force] = _held_copy(base, ex)
-            straight[force] = lift_and_label(env, ex, episode).cpu().numpy().astype(bool)
+            straight[force] = read_outcome(lift_and_label(env, ex, episode), ex, cfg.label)
         labels["strongest_fixed"] = straight[levels[-1]]
         arm_force["strongest_fixed"] = np.full(len(seeds), levels[-1])
 
@@ -187,32 +194,32 @@ def deployed_episode(env, predictor: Predictor, planner: GraspPlanner, seeds: li
     # arm: the first touch-valid grasp, lifted from its own last capture (the predictor's sequence up to there)
     first_valid = first_valid_capture(reason, n_lv)  # the validity rule's, whatever skip_reasons lets be chosen
     lifted: dict = {}  # capture -> its lift's labels: first valid, the level lifts and a held pick share captures
-    labels["first_valid"] = _lift_captures(env, captures, first_valid, episode, lifted)
+    labels["first_valid"] = _lift_captures(env, captures, first_valid, episode, lifted, cfg.label)
     # with levels: the planner's first grasp lifted from each capture of its squeeze test, so a force rule on it
     # (objective=first_valid_gentle, skip_reasons=[]) replays at any tau; its last level is an arm of its own,
     # *squeezed strongest*: strongest fixed reached the way the probing robot reaches it
-    level_labels = np.stack([_lift_captures(env, captures, np.full(len(seeds), li), episode, lifted)
+    level_labels = np.stack([_lift_captures(env, captures, np.full(len(seeds), li), episode, lifted, cfg.label)
                              for li in range(n_lv)], 1) if levels else None  # fmt: skip
     if levels:
         labels["squeezed_strongest"] = level_labels[:, -1]
 
     # arm: the predictor's choice -- lifted as held where the robot stopped probing there (first_sure), else
     # grasped again (at its force) after all probes and lifted
-    labels["predictor"] = _lift_captures(env, captures, np.where(held, chosen, -1), episode, lifted)
+    labels["predictor"] = _lift_captures(env, captures, np.where(held, chosen, -1), episode, lifted, cfg.label)
     for j in np.unique(chosen[~held]):
         base.restore_episode_state(end)
         cand_cfg = _at(episode, levels[j % n_lv]) if levels else episode
         ex = execute_grasp(env, cands[j // n_lv], cand_cfg, cmd, seeds=seeds)
-        labels["predictor"] = np.where(~held & (chosen == j), lift_and_label(env, ex, episode).cpu().numpy(),
-                                       labels["predictor"])
+        outcome = read_outcome(lift_and_label(env, ex, episode), ex, cfg.label)
+        labels["predictor"] = np.where(~held & (chosen == j), outcome, labels["predictor"])
     if cfg.force_rule.direct_levels and levels:
         # the straight closes below the strongest level squeezed on to it and lifted: a robot that reads its grip
         # after a gentle close and squeezes harder when the reading looks wrong (`studies.gentle_offline --touch-gate`)
         squeezed = {levels[-1]: straight[levels[-1]]}  # the strongest level's close is already that
         for force, (snap, held_ex) in direct_holds.items():
             base.restore_episode_state(snap)
-            squeezed[force] = lift_and_label(env, squeeze_to(env, held_ex, levels[-1], episode), episode
-                                             ).cpu().numpy().astype(bool)  # fmt: skip
+            held_ex = squeeze_to(env, held_ex, levels[-1], episode)
+            squeezed[force] = read_outcome(lift_and_label(env, held_ex, episode), held_ex, cfg.label)
         direct_labels = np.stack([straight[f] for f in levels], 1)
         direct_squeezed = np.stack([squeezed[f] for f in levels], 1)
         direct_pads = np.stack([pads[f] for f in levels], 1)
@@ -248,10 +255,12 @@ def _held_copy(base, ex):
         ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone(), hold_force=ex.hold_force.clone())
 
 
-def _lift_captures(env, captures: list, index: np.ndarray, episode, lifted: dict | None = None) -> np.ndarray:
-    """[B] bool lift labels of sub-scene i lifted from capture ``index[i]`` (its saved state and execution, as
-    held there: the probe sequence up to it is the same physics); False where index is -1. `lifted` (capture ->
-    [B] labels, filled here) keeps each capture's lift, so a capture several arms share is lifted once."""
+def _lift_captures(env, captures: list, index: np.ndarray, episode, lifted: dict | None = None, label: str = "lift"
+                   ) -> np.ndarray:
+    """[B] bool outcomes (`label`: lift or stable, `read_outcome`) of sub-scene i lifted from capture ``index[i]``
+    (its saved state and execution, as held there: the probe sequence up to it is the same physics); False where
+    index is -1. `lifted` (capture -> [B] outcomes, filled here) keeps each capture's lift, so a capture several
+    arms share is lifted once."""
     base = env.unwrapped
     lifted = {} if lifted is None else lifted
     out = np.zeros(len(index), dtype=bool)
@@ -260,7 +269,7 @@ def _lift_captures(env, captures: list, index: np.ndarray, episode, lifted: dict
             snap, ex = captures[j]
             base.restore_episode_state(snap)
             ex = dataclasses.replace(ex, hold_w=ex.hold_w.clone(), unstable=ex.unstable.clone())  # lift a copy
-            lifted[j] = lift_and_label(env, ex, episode).cpu().numpy()
+            lifted[j] = read_outcome(lift_and_label(env, ex, episode), ex, label)
         out = np.where(index == j, lifted[j], out)
     return out
 
@@ -329,7 +338,7 @@ def evaluate_deployable(
     out: dict = {"protocol": "deployable", "splits": {}, "k": int(cfg.k), "seed": int(cfg.seed),
                  "episodes_per_object": int(cfg.episodes), "margin": float(cfg.margin),
                  "hold_forces": sorted(float(f) for f in cfg.hold_forces) if cfg.hold_forces else None,
-                 "objective": cfg.objective, "tau": float(cfg.tau)}  # fmt: skip
+                 "objective": cfg.objective, "tau": float(cfg.tau), "label": cfg.label}  # fmt: skip
     everything: dict[str, list] = {split: [] for split in splits}
     per_object: dict[str, dict] = {split: {} for split in splits}
     with closing(object_envs(env_factory, splits)) as envs:  # an error closes the env at once, not at GC

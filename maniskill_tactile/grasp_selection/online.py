@@ -38,6 +38,7 @@ from maniskill_tactile.grasp.episode import (
     plan_grasp,
     reject_reasons,
     reset_episode,
+    stable_columns,
 )
 from maniskill_tactile.grasp.planner import Grasp, GraspPerturbation, GraspPlanner
 from maniskill_tactile.seeds import derive_seed
@@ -58,6 +59,23 @@ log = logging.getLogger(__name__)
 
 class Predictor(Protocol):
     def predict(self, batch: dict) -> np.ndarray: ...
+
+
+def read_outcome(lift, ex, label: str = "lift") -> np.ndarray:
+    """[B] bool: the outcome `label` names of a grasp `ex` that `lift_and_label` lifted and labelled `lift`.
+
+    ``label="lift"``: `lift` itself; ``"stable"``: the pose-stable label `lift_and_label` left in
+    ``ex.label_stable`` (lifted, and the object neither turned nor slid in the hand during the hold)."""
+    if label not in keys.LABEL_KEYS:
+        raise ValueError(f"label must be one of {list(keys.LABEL_KEYS)}, got {label!r}")
+    out = lift if label == "lift" else ex.label_stable
+    return np.asarray(out.cpu() if isinstance(out, torch.Tensor) else out).astype(bool)
+
+
+def lift_outcome(env, ex, config: EpisodeConfig | None = None, label: str = "lift") -> tuple[np.ndarray, np.ndarray]:
+    """Lift `ex` (`lift_and_label`): ([B] bool the outcome `label` names (`read_outcome`), [B] bool the lift label)."""
+    lift = lift_and_label(env, ex, config)
+    return read_outcome(lift, ex, label), read_outcome(lift, ex)
 
 
 def candidate_grasps(first: Grasp, k: int, perturbation: GraspPerturbation, seeds: list[int]) -> list[Grasp]:
@@ -101,6 +119,7 @@ def select_grasps(
     hold_forces: Sequence[float] | None = None,
     objective: str = "likely",
     tau: float = 0.8,
+    label: str = "lift",
 ) -> SelectionResult:
     """Score K candidates per sub-scene with `predictor` and lift every one; `chosen` = `choose(..., margin)`.
 
@@ -115,6 +134,8 @@ def select_grasps(
     takes candidates 1..K-1 from the planner's own next-best peaks (`detector_candidates`) instead.
     `hold_forces` tries every grasp at each force level (K x L candidates, grasp-major: candidate 0 is the first
     choice at the lowest level); `objective="gentle"` then picks `choose_gentle(..., tau)`.
+    `label` ("lift" | "stable", `lift_outcome`) is the outcome each candidate is scored on; a recorded row keeps
+    both (keys.LABEL, the lift label, and the `stable_columns`).
     """
     cfg = config or EpisodeConfig()
     skip = check_skip_reasons(skip_reasons)
@@ -159,10 +180,11 @@ def select_grasps(
         reasons.append(reject_reasons(ex, cand_cfg))
         timings["predict"] += time.perf_counter() - t
         t = time.perf_counter()
-        labels.append(lift_and_label(env, ex, cand_cfg).cpu().numpy().astype(bool))
+        outcome, lift = lift_outcome(env, ex, cand_cfg, label)
+        labels.append(outcome)
         timings["lift"] += time.perf_counter() - t
-        if record:
-            samples.append({**batch, keys.LABEL: labels[-1].astype(np.uint8)})  # as episode_sample writes it
+        if record:  # as episode_sample writes it: the lift label and the pose-stable columns
+            samples.append({**batch, keys.LABEL: lift.astype(np.uint8), **stable_columns(ex)})
     prob = np.stack(probs, axis=1)  # [B,K]
     reason = [list(r) for r in zip(*reasons, strict=True)]  # [B][K]
     selectable = selectable_mask(reason, skip).reshape(prob.shape)
@@ -223,6 +245,7 @@ def evaluate_selection(
         "skip_reasons": list(check_skip_reasons(cfg.skip_reasons)),
         "objective": cfg.objective,
         "tau": float(cfg.tau),
+        "label": cfg.label,
         "hold_forces": None if cfg.hold_forces is None else [float(f) for f in cfg.hold_forces],
     }
     split_rows: dict[str, list] = {split: [] for split in splits}
@@ -275,7 +298,8 @@ def _evaluate_object(env, predictor, planner, oid: str, cfg: SelectionConfig, ba
     for part, n in episode_batches(env, cfg, oid):
         r = select_grasps(env, predictor, planner, part, cfg.k, perturbation, episode, first_noise, cfg.margin,
                           cfg.skip_reasons, record=record is not None, candidates=cfg.candidates,
-                          hold_forces=cfg.hold_forces, objective=cfg.objective, tau=cfg.tau)  # fmt: skip
+                          hold_forces=cfg.hold_forces, objective=cfg.objective, tau=cfg.tau,
+                          label=cfg.label)  # fmt: skip
         if record is not None:
             record(r, n)
         rows += episode_rows(r, n)

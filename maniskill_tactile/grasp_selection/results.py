@@ -172,7 +172,8 @@ def replay(
 
 def rule_of(result: dict) -> dict:
     """What makes two `grasp_selection.json` results runs of the same rule (all but the episode seeds): k, margin,
-    skip_reasons, checkpoint and the candidate / first-choice noise, episode and env settings of the config."""
+    skip_reasons, checkpoint and the candidate / first-choice noise, episode and env settings of the config, and the
+    label the arms are scored on."""
     config = result.get("config", {})
     rule = {key: result.get(key) for key in ("k", "margin", "skip_reasons", "checkpoint")}
     rule.update({key: config.get(key) for key in ("candidate_noise", "first_choice_noise", "episode", "env")})
@@ -180,7 +181,7 @@ def rule_of(result: dict) -> dict:
     rule.update(planner=config.get("planner", "analytic"), candidates=config.get("candidates", "perturb"))
     objective = result.get("objective", "likely")
     rule.update(objective=objective, tau=result.get("tau") if objective != "likely" else None,
-                hold_forces=result.get("hold_forces"))  # fmt: skip
+                hold_forces=result.get("hold_forces"), label=result.get("label", "lift"))  # fmt: skip
     return rule
 
 
