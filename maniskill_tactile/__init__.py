@@ -13,7 +13,7 @@ from maniskill_tactile import (
     envs,  # noqa: F401
 )
 
-__version__ = "0.4.0"
+__version__ = "0.5.0"
 CONFIG_DIR = Path(__file__).resolve().parent / "conf"  # the Hydra configs (package data; the repo's conf/ links here)
 
 

@@ -189,6 +189,8 @@ def grasp_selection(folder: Path) -> dict[str, str]:
 # ---- demo, real scans ------------------------------------------------------------------------------------------
 
 def demo(folder: Path) -> dict[str, str]:
+    if (folder / "baselines.csv").exists():  # a report since 0.4.0: every set beside its best rule, as the studies
+        return stability_study(folder)
     t = _csv(folder, "table1.csv")
     rows = [[r["label"] if r["modality"] != "object_majority" else f"*{r['label']}*", fmt_pct(r["acc_mean"], r["acc_std"]),
              fmt_pp(r["minus_object_majority"], r["minus_object_majority_lo"], r["minus_object_majority_hi"]),
