@@ -22,7 +22,7 @@ def _assert_on_page(study: str, rendered: dict[str, str]) -> None:
         assert md in page, f"docs/results/{study}/README.md no longer holds its {name!r} table as regenerated:\n{md}"
 
 
-@pytest.mark.parametrize("study", ["grip-study", "stability-study", "demo", "real-scans"])
+@pytest.mark.parametrize("study", ["grip-study", "stability-study", "probe-study", "demo", "real-scans"])
 def test_csv_tables_are_on_their_page(study):
     rendered = tables.tables(RESULTS / study)
     assert rendered

@@ -208,8 +208,8 @@ def real_scans(folder: Path) -> dict[str, str]:
     return {"check": md_table(["scan", "kept", "no_tactile_signal", "rejections"], rows)}
 
 
-STUDIES = {"grip-study": grip_study, "stability-study": stability_study, "grasp-selection": grasp_selection, "demo": demo,
-           "real-scans": real_scans}
+STUDIES = {"grip-study": grip_study, "stability-study": stability_study, "probe-study": stability_study,
+           "grasp-selection": grasp_selection, "demo": demo, "real-scans": real_scans}
 
 
 def tables(folder: Path) -> dict[str, str]:
