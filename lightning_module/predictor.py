@@ -144,18 +144,24 @@ def check_grasped(obs: dict) -> None:
 
 
 def _image_tensor(key: str, arr) -> torch.Tensor:
-    """HWC uint8 RGB or HW metres (optionally HW1; integer depth = ManiSkill millimetres) -> [B,C,H,W]; the pad
-    forces [B,2] (or [2]) newtons -> [B,2] float32; the commanded hold force [B] (or a scalar) -> [B,1]."""
+    """HWC uint8 RGB or HW metres (optionally HW1; integer depth = ManiSkill millimetres) -> [B,C,H,W]; a shear field
+    HW2 metres -> [B,2,H,W]; the pad forces (at the capture or the lift probe) [B,2] (or [2]) newtons -> [B,2]
+    float32; the commanded hold force [B] (or a scalar) -> [B,1]."""
     t = torch.as_tensor(np.asarray(arr) if not isinstance(arr, torch.Tensor) else arr)
     if key == keys.HOLD_FORCE:
         if t.ndim > 1:
             raise ValueError(f"{key}: expected [B] or a scalar newtons (the commanded hold force), got {tuple(t.shape)}")
         return t.float().reshape(-1, 1)
-    if key == keys.PAD_FORCE:
+    if key in (keys.PAD_FORCE, keys.PROBE_PAD_FORCE):
         t = t if t.ndim == 2 else t[None]
         if t.ndim != 2 or t.shape[1] != 2:
             raise ValueError(f"{key}: expected [B,2] or [2] newtons (left, right), got {tuple(t.shape)}")
         return t.float()
+    if key.endswith("_shear"):  # a field of in-plane vectors, as the lift probe records it
+        if not torch.is_floating_point(t) or t.shape[-1] != 2 or t.ndim not in (3, 4):
+            raise ValueError(f"{key}: expected float [B,H,W,2] or [H,W,2] metres (x, y), got {t.dtype} {tuple(t.shape)}")
+        t = t if t.ndim == 4 else t[None]
+        return t.float().movedim(-1, 1).contiguous()
     if key.endswith("_rgb"):
         if t.dtype != torch.uint8 or t.shape[-1] != 3 or t.ndim not in (3, 4):
             raise ValueError(f"{key}: expected uint8 [B,H,W,3] or [H,W,3], got {t.dtype} {tuple(t.shape)}")

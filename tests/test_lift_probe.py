@@ -187,3 +187,26 @@ def test_the_causes_study_reads_back_the_moment_a_shear_field_carries():
         u = model.shear_field(d, torch.tensor([[0.4, -0.7]]), cfg, torsion=torch.tensor([moment]))
         assert field_moment(u[0].numpy(), d[0].numpy(), cfg) == pytest.approx(moment, rel=1e-4)
     assert field_moment(np.zeros((cfg.height, cfg.width, 2)), np.zeros((cfg.height, cfg.width)), cfg) == 0.0
+
+
+def test_a_probe_checkpoint_predicts_from_the_probe_columns_as_training_read_them():
+    from lightning_module.data import to_tensor
+    from lightning_module.module import GraspStabilityModule
+    from lightning_module.predictor import GraspStabilityPredictor
+
+    mods = [keys.PROBE_FORCE_MODALITY, keys.PROBE_SHEAR_LEFT, keys.PROBE_TOUCH_LEFT]
+    channels = {keys.PROBE_FORCE_MODALITY: 2, keys.PROBE_SHEAR_LEFT: 2, keys.PROBE_TOUCH_LEFT: 3}
+    norm = {m: {"mean": [0.0] * c, "std": [1.0] * c} for m, c in channels.items()}
+    predictor = GraspStabilityPredictor(GraspStabilityModule(mods, channels, norm, image_size=32), device="cpu")
+    rng = np.random.default_rng(0)
+    batch = {keys.PROBE_PAD_FORCE: rng.uniform(1, 5, (3, 2)).astype(np.float32),
+             keys.PROBE_TACTILE_LEFT_SHEAR: rng.normal(0, 1e-4, (3, 20, 16, 2)).astype(np.float32),
+             keys.PROBE_TACTILE_LEFT_RGB: rng.integers(0, 255, (3, 20, 16, 3), dtype=np.uint8)}
+    model_batch = predictor.to_model_batch(batch)
+    for m, key in predictor.dataset_keys.items():
+        for i in range(3):
+            assert torch.equal(model_batch[m][i], to_tensor(m, batch[key][i]))
+    p = predictor.predict(batch)
+    assert p.shape == (3,) and np.isfinite(p).all()
+    with pytest.raises(ValueError, match="shear"):
+        predictor.to_model_batch({**batch, keys.PROBE_TACTILE_LEFT_SHEAR: batch[keys.PROBE_TACTILE_LEFT_SHEAR][..., 0]})
