@@ -17,8 +17,8 @@
 #   --probe  the lift probe (docs/results/stability-study/probe.md): the collection also reads both pads, with their
 #            shear fields, after a 1 cm lift (EpisodeConfig.probe_height=0.01, sensor shear on); stage 2 trains F
 #            and the probe's sets (F, T(L)+S+F, V+F, V+T(L)+S+F, T(L)+F at the probe), stage 3 prints the touch
-#            gaps at the probe; default out runs/probe-study; stages 1-3 about 100 min on 2 busy cores (the
-#            pre-lift sets are the stability study's). --scales FILE: objects and scales from an earlier selection
+#            gaps at the probe; stage 4 regularises F, T(L)+S+F at the probe and the pre-lift T(L)+F; default out
+#            runs/probe-study; stages 1-3 about 70 min on 2 busy cores, stage 4 about 60. --scales FILE: objects and scales from an earlier selection
 #            (e.g. runs/stability-study/data/selection/scales.yaml) instead of selecting again
 # Re-running resumes the collection (nothing is re-simulated) and re-trains.
 set -euo pipefail
@@ -68,11 +68,12 @@ if [ "$PROBE" = 1 ]; then
     GAPS=(--pair probe_touch_left_shear_force:probe_force); REG_GAPS=()
   else
     SETS="force,probe_force,probe_touch_left_shear_force,vision_probe_force,vision_probe_touch_left_shear_force,probe_touch_left_force"
-    REG_SETS="probe_force,probe_touch_left_shear_force,vision_probe_force,vision_probe_touch_left_shear_force"
+    REG_SETS="probe_force,probe_touch_left_shear_force,touch_left_force"
     GAPS=(--pair probe_touch_left_shear_force:probe_force --pair probe_touch_left_force:probe_force
-          --pair vision_probe_touch_left_shear_force:vision_probe_force --pair probe_force:force)
-    REG_GAPS=(--pair probe_touch_left_shear_force:probe_force
-              --pair vision_probe_touch_left_shear_force:vision_probe_force)
+          --pair vision_probe_touch_left_shear_force:vision_probe_force --pair probe_force:force
+          --pair probe_touch_left_shear_force:probe_touch_left_force)
+    REG_GAPS=(--pair probe_touch_left_shear_force:probe_force --pair probe_touch_left_shear_force:touch_left_force
+              --pair touch_left_force:probe_force)
   fi
 fi
 if [ -n "$SCALES" ]; then
