@@ -14,12 +14,13 @@
 # Usage: scripts/stability_study.sh [--smoke] [--no-regularised] [--out DIR] [--probe [--scales FILE]]
 #   default  stages 1-3 about 20 min on this 2-core CPU ("done in 1213 s" at 0.4.0), stage 4 about 30 more
 #   --smoke  minutes: 3 objects, 2 sets, 1 epoch
-#   --probe  the lift probe (docs/results/stability-study/probe.md): the collection also reads both pads, with their
+#   --probe  the lift probe (docs/results/probe-study): the collection also reads both pads, with their
 #            shear fields, after a 1 cm lift (EpisodeConfig.probe_height=0.01, sensor shear on); stage 2 trains F
 #            and the probe's sets (F, T(L)+S+F, V+F, V+T(L)+S+F, T(L)+F at the probe), stage 3 prints the touch
 #            gaps at the probe; stage 4 regularises F, T(L)+S+F at the probe and the pre-lift T(L)+F; default out
-#            runs/probe-study; stages 1-3 about 70 min on 2 busy cores, stage 4 about 60. --scales FILE: objects and scales from an earlier selection
-#            (e.g. runs/stability-study/data/selection/scales.yaml) instead of selecting again
+#            runs/probe-study; stages 1-3 about 70 min on 2 busy cores, stage 4 about 60. --scales FILE:
+#            objects and scales from an earlier selection (e.g. runs/stability-study/data/selection/scales.yaml)
+#            instead of selecting again
 # Re-running resumes the collection (nothing is re-simulated) and re-trains.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,7 +36,7 @@ while [ $# -gt 0 ]; do
     --probe) PROBE=1 ;;
     --scales) SCALES=$2; shift ;;
     --out) OUT=$2; shift ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,24p' "$0"; exit 0 ;;
     *) echo "stability_study.sh: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
   shift
