@@ -27,7 +27,6 @@ from maniskill_tactile.objects.user import register_objects
 from maniskill_tactile.tactile.attach import tactile_images
 
 log = logging.getLogger(__name__)
-GRAVITY = 9.81  # m/s^2, as in ManiSkill's scenes
 
 ROBOT_BASE = (-0.615, 0.0, 0.0)
 # arm folded back and up, hand pointing down: out of the overhead camera's view, so planning depth sees only the scene
@@ -613,8 +612,8 @@ class TactileGraspStabilityEnv(BaseEnv):
         table (the lift probe); resting on it, the table carries what this puts on the pads."""
         forces = self.pad_forces() if forces is None else forces
         b, n_pad = forces.shape
-        weight = torch.zeros(b, 3, device=self.device)
-        weight[:, 2] = -self.object_masses * GRAVITY  # gravity's pull on the object
+        gravity = torch.as_tensor(self.sim_config.scene_config.gravity, dtype=torch.float32, device=self.device)
+        weight = self.object_masses[:, None] * gravity  # gravity's pull on the object, as the scene applies it
         com = self.obj.pose.p + quaternion_apply(self.obj.pose.q, self.object_com_local)
         moment = torch.cross(com - self.agent.tcp.pose.p, weight, dim=1)  # gravity's moment about the TCP
         share = lambda v: (v / n_pad)[:, None, :].expand(b, n_pad, 3)  # noqa: E731  what the object puts on a pad
